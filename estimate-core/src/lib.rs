@@ -1,0 +1,1 @@
+//! estimate-core (work in progress).

@@ -1,0 +1,1 @@
+//! estimate-fusion (work in progress).

@@ -1,0 +1,1 @@
+//! estimate-graph (work in progress).

@@ -1,0 +1,1 @@
+//! estimate-sensors (work in progress).

@@ -1,0 +1,2 @@
+//! The estimate command-line tool.
+fn main() {}
