@@ -1,1 +1,17 @@
-//! estimate-core (work in progress).
+//! The spine of `estimate`: everything the sensors and the backends share.
+//!
+//! Here live the vocabulary types (variable [`Key`]s and [`Values`], Gaussian beliefs on
+//! manifolds, time-stamped measurements), the [`Factor`] abstraction with its noise models and
+//! robust kernels, the plugin traits and their registry (every config-facing role is
+//! `#[typetag::serde]` and registers a descriptor with `inventory`), pipeline config loading, the
+//! runner, trajectory metrics and outputs. No concrete sensor model and no concrete backend lives
+//! here: those are in `estimate-sensors`, `estimate-fusion` and `estimate-graph`, which depend on
+//! this crate, and the runner finds them only through the registry.
+
+mod factor;
+mod key;
+mod values;
+
+pub use factor::{Evaluation, Factor, FactorError, Linearization};
+pub use key::Key;
+pub use values::{Values, ValuesError};
