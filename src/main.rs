@@ -1,2 +1,5 @@
-//! The estimate command-line tool.
-fn main() {}
+//! The `estimate` command-line tool: see `estimate --help` and the README.
+
+fn main() -> std::process::ExitCode {
+    estimate::cli::main()
+}

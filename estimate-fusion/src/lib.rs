@@ -1,1 +1,9 @@
-//! estimate-fusion (work in progress).
+//! Online estimation backends for `estimate`: the error-state EKF on manifold states (with an RTS
+//! smoother and state augmentation), the unscented filter, correlated probabilistic fusion of
+//! Mirats Tur & Albores Borja (2007) generalised to N sources, and covariance intersection.
+//!
+//! Each backend is a registered estimator plugin that consumes the factors of `estimate-core`;
+//! none knows which sensor produced them. Batch and sliding-window optimisation live in
+//! `estimate-graph`, sensor models in `estimate-sensors`.
+//!
+//! Status: the backends arrive with the project's fusion issue; this crate is empty until then.

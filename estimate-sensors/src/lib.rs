@@ -1,1 +1,11 @@
-//! estimate-sensors (work in progress).
+//! Sensor and motion models, data-source readers and simulators for `estimate`.
+//!
+//! This crate turns raw data into the factors of `estimate-core`: wheel odometry (differential
+//! drive with exact-moments covariance, skid steer, Ackermann), GNSS/DGPS in a local ENU frame,
+//! INS/IMU, heading and pose priors, inter-robot relative measurements and 2D laser scans (with
+//! ICP scan matching), plus the readers for CSV, NMEA, carmen, TUM and KITTI files and the
+//! simulators behind `estimate simulate`. Every model is a registered plugin. It holds no
+//! estimator: the backends in `estimate-fusion` and `estimate-graph` consume the factors these
+//! models produce without knowing which sensor made them.
+//!
+//! Status: the models arrive with the project's sensors issue; this crate is empty until then.

@@ -1,0 +1,149 @@
+//! The command-line interface (contract in the project's DESIGN.md): argument parsing and the
+//! dispatch to one module per subcommand.
+//!
+//! Exit codes: 0 success, 1 the estimation failed (with a reason), 2 bad input (config, file,
+//! arguments) with a message naming the file, line/column or field and what was expected.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// The exit code for a failed estimation (did not converge, diverged, ...).
+pub const EXIT_FAILED: u8 = 1;
+/// The exit code for bad input: config, files or arguments.
+pub const EXIT_BAD_INPUT: u8 = 2;
+
+/// Robot state estimation: fuse odometry, GNSS, IMU, laser and inter-robot measurements with
+/// interchangeable backends (EKF, correlated fusion, pose-graph optimisation).
+#[derive(Debug, Parser)]
+#[command(name = "estimate", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a pipeline declared in a config file (TOML, YAML or JSON); without a file, run the
+    /// embedded default pipeline.
+    Run {
+        /// The pipeline file.
+        pipeline: Option<PathBuf>,
+        /// Print the run's metrics as one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// List every registered plugin type by role, with its summary and example config.
+    Plugins {
+        /// Print a JSON list of `{name, role, summary, example}` objects.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Optimise a pose graph (g2o or TORO).
+    Optimize {
+        /// The graph file.
+        graph: PathBuf,
+        /// The solver.
+        #[arg(long, default_value = "lm", value_parser = ["lm", "gn", "rgd", "epgo"])]
+        solver: String,
+        /// A robust kernel on every edge, as KIND:PARAM (e.g. huber:1.345).
+        #[arg(long)]
+        robust: Option<String>,
+        /// Initialisation when the file has no vertices (or to override them).
+        #[arg(long, value_parser = ["odometry", "chordal"])]
+        init: Option<String>,
+        /// Where to write the optimised graph.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print a JSON report on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Compare an estimated trajectory with a reference (ATE, RPE; evo's definitions).
+    Eval {
+        /// The reference trajectory (TUM).
+        #[arg(long)]
+        reference: PathBuf,
+        /// The estimated trajectory (TUM).
+        #[arg(long)]
+        estimate: PathBuf,
+        /// Alignment of the estimate to the reference before the ATE.
+        #[arg(long, default_value = "none", value_parser = ["none", "se2", "se3", "sim3"])]
+        align: String,
+        /// Print the metrics as one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Relation-based error of Kümmerle et al. (2009) against a `.relations` file.
+    EvalRelations {
+        /// The relations file.
+        #[arg(long)]
+        relations: PathBuf,
+        /// The estimated trajectory (TUM).
+        #[arg(long)]
+        estimate: PathBuf,
+        /// Print the metrics as one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a synthetic dataset described by a scenario file.
+    Simulate {
+        /// The scenario file.
+        scenario: PathBuf,
+    },
+}
+
+/// Parses `std::env::args` and runs the command; the entry point of the `estimate` binary and
+/// of downstream binaries that link extra plugins.
+#[must_use]
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {}", err.message);
+            ExitCode::from(err.code)
+        }
+    }
+}
+
+/// A failed command: the message for stderr and the exit code.
+#[derive(Debug)]
+pub struct CliError {
+    /// The exit code ([`EXIT_FAILED`] or [`EXIT_BAD_INPUT`]).
+    pub code: u8,
+    /// What went wrong, naming the file, line/column or field.
+    pub message: String,
+}
+
+impl CliError {
+    /// A bad-input error (exit code 2).
+    pub fn bad_input(message: impl Into<String>) -> Self {
+        Self {
+            code: EXIT_BAD_INPUT,
+            message: message.into(),
+        }
+    }
+
+    /// A capability that has not landed yet: bad input (exit 2), never a fake result.
+    fn not_yet_available(what: &str) -> Self {
+        Self::bad_input(format!(
+            "`estimate {what}` is not yet available in this build: its capability has not landed \
+             (see the project's open issues)"
+        ))
+    }
+}
+
+fn dispatch(command: Command) -> Result<(), CliError> {
+    match command {
+        Command::Run { .. } => Err(CliError::not_yet_available("run")),
+        Command::Plugins { .. } => Err(CliError::not_yet_available("plugins")),
+        Command::Optimize { .. } => Err(CliError::not_yet_available("optimize")),
+        Command::Eval { .. } => Err(CliError::not_yet_available("eval")),
+        Command::EvalRelations { .. } => Err(CliError::not_yet_available("eval-relations")),
+        Command::Simulate { .. } => Err(CliError::not_yet_available("simulate")),
+    }
+}
