@@ -43,12 +43,15 @@ mod se2;
 mod se3;
 mod so2;
 mod so3;
+/// Reusable property checks (group axioms, Jacobians against central differences) for any
+/// [`LieGroup`], used by this crate's tests and by downstream crates' tests of their own groups.
+pub mod testing;
 
 pub use dynamic::{DynManifold, Erased};
 pub use error::ManifoldError;
 pub use lie_group::{LieGroup, Manifold};
-pub use product::Product;
-pub use rn::Rn;
+pub use product::{Product, SE2xR2, SO3xR3};
+pub use rn::{R2, R3, Rn};
 pub use sampling::{UniformRotation, sample_gaussian};
 pub use se2::SE2;
 pub use se3::SE3;
