@@ -4,7 +4,9 @@
 //! forms of Solà, Deray & Atchuthan 2018 ("A micro Lie theory", App. C): `Exp` eq. 156, `Log`
 //! eq. 157, the adjoint eq. 159 and the right Jacobian eq. 163; the coefficients
 //! `sin θ / θ`, `(1 − cos θ)/θ`, `(θ − sin θ)/θ²` and `(θ/2) cot(θ/2)` switch to Taylor series
-//! near `θ = 0` so that each is accurate to a relative error below `1e-15` for every finite `θ`.
+//! near `θ = 0` so that each is accurate to a relative error below `1e-15` (checked against
+//! 50-digit references in the unit tests) for `|θ| ≤ 3`; only `(θ/2) cot(θ/2)`, which vanishes at
+//! `θ = ±π`, is there accurate in absolute rather than relative terms.
 
 use core::fmt;
 
@@ -402,6 +404,96 @@ mod tests {
         for &t in &[0.5_f64, -0.7, 0.9] {
             let direct = (t - t.sin()) / (t * t);
             assert!((theta_minus_sin_over_t2(t) - direct).abs() <= 4e-15 * direct.abs());
+        }
+    }
+
+    /// Reference values `(θ, sin θ/θ, (1 − cos θ)/θ², (θ − sin θ)/θ², (θ/2) cot(θ/2))` computed
+    /// with 50-digit arithmetic (mpmath), rounded to 20 digits.
+    #[allow(clippy::excessive_precision)]
+    const REFERENCE: [(f64, f64, f64, f64, f64); 10] = [
+        (
+            1e-09,
+            0.99999999999999999983,
+            0.49999999999999999996,
+            1.6666666666666667704e-10,
+            0.99999999999999999992,
+        ),
+        (
+            1e-05,
+            0.99999999998333333333,
+            0.49999999999583333333,
+            1.6666666666583334697e-6,
+            0.99999999999166666667,
+        ),
+        (
+            9.9e-05,
+            0.9999999983665000008,
+            0.49999999959162500013,
+            0.000016499999991914174008,
+            0.99999999918324999987,
+        ),
+        (
+            0.000101,
+            0.9999999982998333342,
+            0.49999999957495833348,
+            0.000016833333324747492001,
+            0.99999999914991666652,
+        ),
+        (
+            0.3,
+            0.98506735553779858478,
+            0.49626123193771089314,
+            0.049775481540671385893,
+            0.99248872583849251536,
+        ),
+        (
+            0.7,
+            0.92031098176813008654,
+            0.47991390350104403056,
+            0.11384145461695702645,
+            0.95882925567932414825,
+        ),
+        (
+            0.999,
+            0.84177203389051191627,
+            0.45977558483250814855,
+            0.15838635246195003391,
+            0.91541619613964650097,
+        ),
+        (
+            1.001,
+            0.84116969659166529184,
+            0.45961973603574592447,
+            0.15867163177655816747,
+            0.91507134119915724174,
+        ),
+        (
+            2.5,
+            0.23938885764158259762,
+            0.28818297848750939437,
+            0.30424445694336696095,
+            0.41534177156816070967,
+        ),
+        (
+            3.0,
+            0.047040002686622407367,
+            0.22111027740004949525,
+            0.31765333243779253088,
+            0.10637226645397867318,
+        ),
+    ];
+
+    #[test]
+    fn coefficients_match_high_precision_references() {
+        let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
+        for &(t, s, c, d, a) in &REFERENCE {
+            for sign in [1.0, -1.0] {
+                let t = sign * t;
+                assert!(rel(sinc(t), s) <= 1e-15, "sinc({t})");
+                assert!(rel(one_minus_cos_over_t2(t), c) <= 1e-15, "C({t})");
+                assert!(rel(theta_minus_sin_over_t2(t), sign * d) <= 1e-15, "D({t})");
+                assert!(rel(half_cot_half(t), a) <= 1e-15, "alpha({t})");
+            }
         }
     }
 }

@@ -6,7 +6,9 @@ use std::f64::consts::PI;
 
 use approx::{assert_relative_eq, relative_eq};
 use estimate_manifold::nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector4};
-use estimate_manifold::{LieGroup, Manifold, Product, R2, R3, Rn, SE2, SE2xR2, numerical, testing};
+use estimate_manifold::{
+    LieGroup, Manifold, Product, R2, R3, Rn, SE2, SE2xR2, SO3, SO3xR3, numerical, testing,
+};
 use proptest::prelude::*;
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
@@ -400,6 +402,40 @@ fn product_approx_and_interpolation() {
     let d = a.distance(&b);
     assert_relative_eq!(d, (1.0_f64 + 8.0).sqrt(), max_relative = 1e-15);
     assert_relative_eq!(d, b.distance(&a), max_relative = 1e-15);
+}
+
+#[test]
+fn so3xr3_axioms_jacobians_and_blocks() {
+    let mut rng = SmallRng::seed_from_u64(13);
+    let mut s = vec![SO3xR3::identity()];
+    for &th in &EDGE_ANGLES {
+        let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
+        s.push(SO3xR3::new(
+            SO3::exp(&(axis * th)),
+            Rn::new(Vector3::new(th, -1.0, 2.0)),
+        ));
+    }
+    for _ in 0..20 {
+        let phi = Vector3::from_fn(|_, _| rng.random_range(-1.5..1.5));
+        let v = Vector3::from_fn(|_, _| rng.random_range(-10.0..10.0));
+        s.push(SO3xR3::new(SO3::exp(&phi), Rn::new(v)));
+    }
+    testing::check_group_axioms(&s, AXIOM_TOL).unwrap();
+    for (i, x) in s.iter().enumerate() {
+        let y = &s[(i + 4) % s.len()];
+        let xi = SVector::<f64, 6>::new(0.1, -0.2, 0.3, 1.0, 2.0, -3.0)
+            * (0.5 + 0.1 * f64::from(u8::try_from(i % 10).unwrap()));
+        testing::check_jacobians(x, y, &xi, TOL).unwrap();
+        let a = x.first();
+        let ad = x.adjoint();
+        assert_eq!(ad.fixed_view::<3, 3>(0, 0), a.adjoint());
+        assert_eq!(
+            ad.fixed_view::<3, 3>(3, 3),
+            SMatrix::<f64, 3, 3>::identity()
+        );
+        assert!(ad.fixed_view::<3, 3>(0, 3).iter().all(|&v| v == 0.0));
+        assert!(ad.fixed_view::<3, 3>(3, 0).iter().all(|&v| v == 0.0));
+    }
 }
 
 // ---------------------------------------------------------------- properties
