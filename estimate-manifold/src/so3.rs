@@ -126,7 +126,8 @@ impl SO3 {
     /// A rotation from quaternion components in `w, x, y, z` order (the project's config
     /// convention).
     ///
-    /// The quaternion is normalised exactly after the check.
+    /// The quaternion is normalised after the check (left bit-for-bit unchanged when its norm is
+    /// already one to within `4 ε`, so serialised rotations read back exactly).
     ///
     /// # Errors
     /// [`ManifoldError::NonFinite`] for a NaN or infinite component,
@@ -141,8 +142,15 @@ impl SO3 {
                 tolerance: UNIT_TOLERANCE,
             });
         }
+        // Renormalise, except when already unit to machine precision (so that a serialised
+        // rotation reads back bit for bit).
+        let q = if (norm - 1.0).abs() <= 4.0 * f64::EPSILON {
+            q
+        } else {
+            q / norm
+        };
         Ok(Self {
-            q: UnitQuaternion::from_quaternion(q),
+            q: UnitQuaternion::new_unchecked(q),
         })
     }
 
@@ -361,7 +369,9 @@ impl LieGroup<3> for SO3 {
 
     #[inline]
     fn compose(&self, other: &Self) -> Self {
-        Self { q: self.q * other.q }
+        Self {
+            q: self.q * other.q,
+        }
     }
 
     #[inline]
