@@ -7,9 +7,7 @@
 use core::fmt;
 
 use approx::{AbsDiffEq, RelativeEq};
-use nalgebra::{
-    Isometry3, Matrix3, Matrix4, SMatrix, SVector, Translation3, Vector3, Vector6,
-};
+use nalgebra::{Isometry3, Matrix3, Matrix4, SMatrix, SVector, Translation3, Vector3, Vector6};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::so3::{QuaternionRepr, skew, so3_left_jacobian, so3_left_jacobian_inv};
@@ -234,7 +232,8 @@ impl LieGroup<6> for SE3 {
         let r = self.rotation.matrix();
         let mut j = SMatrix::<f64, 3, 6>::zeros();
         j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-        j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-r * skew(point)));
+        j.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(-r * skew(point)));
         (r * point + self.translation, j, r)
     }
 

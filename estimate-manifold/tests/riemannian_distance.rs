@@ -17,7 +17,9 @@ fn agree(a: &SO3, b: &SO3) -> Result<(), String> {
     if d_trace.is_finite() && (d_trace - d_log).abs() <= TOL {
         Ok(())
     } else {
-        Err(format!("trace form {d_trace} vs ‖Log(A⁻¹B)‖ = {d_log} for A = {a}, B = {b}"))
+        Err(format!(
+            "trace form {d_trace} vs ‖Log(A⁻¹B)‖ = {d_log} for A = {a}, B = {b}"
+        ))
     }
 }
 

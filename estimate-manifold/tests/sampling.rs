@@ -41,11 +41,25 @@ fn gaussian_on_se3_has_the_given_covariance() {
         for j in 0..6 {
             let scale = (sigma[(i, i)] * sigma[(j, j)]).sqrt();
             let e = (s[(i, j)] - sigma[(i, j)]).abs() / scale;
-            assert!(e < 0.05, "entry ({i}, {j}): sample {} vs {}", s[(i, j)], sigma[(i, j)]);
+            assert!(
+                e < 0.05,
+                "entry ({i}, {j}): sample {} vs {}",
+                s[(i, j)],
+                sigma[(i, j)]
+            );
         }
         let diag = (s[(i, i)] - sigma[(i, i)]).abs() / sigma[(i, i)];
-        assert!(diag < 0.05, "variance {i}: {} vs {}", s[(i, i)], sigma[(i, i)]);
-        assert!(m[i].abs() < 5.0 * (sigma[(i, i)] / n).sqrt(), "mean {i} = {}", m[i]);
+        assert!(
+            diag < 0.05,
+            "variance {i}: {} vs {}",
+            s[(i, i)],
+            sigma[(i, i)]
+        );
+        assert!(
+            m[i].abs() < 5.0 * (sigma[(i, i)] / n).sqrt(),
+            "mean {i} = {}",
+            m[i]
+        );
     }
     assert!((s - sigma).norm() / sigma.norm() < 0.05);
 }
@@ -67,7 +81,8 @@ fn gaussian_on_so3_is_seeded_and_centred() {
 fn invalid_covariances_are_rejected() {
     let mean = SO3::identity();
     let mut rng = StdRng::seed_from_u64(0);
-    let is_not_pd = |r: Result<SO3, ManifoldError>| matches!(r, Err(ManifoldError::NotPositiveDefinite { .. }));
+    let is_not_pd =
+        |r: Result<SO3, ManifoldError>| matches!(r, Err(ManifoldError::NotPositiveDefinite { .. }));
 
     let mut nan = Matrix3::identity();
     nan[(1, 1)] = f64::NAN;
@@ -88,7 +103,11 @@ fn invalid_covariances_are_rejected() {
     assert!(is_not_pd(sample_gaussian(&mean, &indefinite, &mut rng)));
     let singular = Matrix3::from_diagonal(&Vector3::new(1.0, 0.0, 1.0));
     assert!(is_not_pd(sample_gaussian(&mean, &singular, &mut rng)));
-    assert!(is_not_pd(sample_gaussian(&mean, &Matrix3::zeros(), &mut rng)));
+    assert!(is_not_pd(sample_gaussian(
+        &mean,
+        &Matrix3::zeros(),
+        &mut rng
+    )));
     let e = sample_gaussian(&mean, &asym, &mut rng).unwrap_err();
     assert!(e.to_string().contains("symmetric"), "{e}");
 }
@@ -125,13 +144,18 @@ fn uniform_so3_is_haar() {
     // The angle of a Haar-random rotation has density (1 − cos θ)/π, CDF (θ − sin θ)/π.
     let ks = ks_statistic(angles, |t| (t - t.sin()) / PI);
     assert!(ks < 0.015, "KS statistic {ks}");
-    println!("uniform SO3: KS = {ks:.4}, max |mean R| = {:.4}", mean.amax());
+    println!(
+        "uniform SO3: KS = {ks:.4}, max |mean R| = {:.4}",
+        mean.amax()
+    );
 }
 
 #[test]
 fn uniform_so2_is_uniform() {
     let mut rng = StdRng::seed_from_u64(7);
-    let angles: Vec<f64> = (0..N).map(|_| SO2::sample_uniform(&mut rng).log()[0]).collect();
+    let angles: Vec<f64> = (0..N)
+        .map(|_| SO2::sample_uniform(&mut rng).log()[0])
+        .collect();
     assert!(angles.iter().all(|a| (-PI..=PI).contains(a)));
     let ks = ks_statistic(angles, |t| (t + PI) / (2.0 * PI));
     assert!(ks < 0.015, "KS statistic {ks}");

@@ -92,35 +92,85 @@ fn check_trait_jacobians<G: LieGroup<D>, const D: usize>(
     let zero = SVector::<f64, D>::zeros();
 
     let (_, ja, jb) = x.compose_jac(y);
-    close("compose/X", &ja, &numerical::jacobian(|a: &G| a.compose(y), x, H), TOL)?;
-    close("compose/Y", &jb, &numerical::jacobian(|b: &G| x.compose(b), y, H), TOL)?;
+    close(
+        "compose/X",
+        &ja,
+        &numerical::jacobian(|a: &G| a.compose(y), x, H),
+        TOL,
+    )?;
+    close(
+        "compose/Y",
+        &jb,
+        &numerical::jacobian(|b: &G| x.compose(b), y, H),
+        TOL,
+    )?;
 
     let (_, ji) = x.inverse_jac();
-    close("inverse", &ji, &numerical::jacobian(|a: &G| a.inverse(), x, H), TOL)?;
+    close(
+        "inverse",
+        &ji,
+        &numerical::jacobian(|a: &G| a.inverse(), x, H),
+        TOL,
+    )?;
 
     let (_, je) = G::exp_jac(xi);
     close("exp", &je, &num_jac_vec(|v| G::exp(v), xi, H), TOL)?;
 
     let (_, jl) = x.log_jac();
-    close("log", &jl, &numerical::jacobian_to_vector(|a: &G| a.log(), x, H), TOL)?;
+    close(
+        "log",
+        &jl,
+        &numerical::jacobian_to_vector(|a: &G| a.log(), x, H),
+        TOL,
+    )?;
 
     let (_, ja, jb) = x.between_jac(y);
-    close("between/X", &ja, &numerical::jacobian(|a: &G| a.between(y), x, H), TOL)?;
-    close("between/Y", &jb, &numerical::jacobian(|b: &G| x.between(b), y, H), TOL)?;
+    close(
+        "between/X",
+        &ja,
+        &numerical::jacobian(|a: &G| a.between(y), x, H),
+        TOL,
+    )?;
+    close(
+        "between/Y",
+        &jb,
+        &numerical::jacobian(|b: &G| x.between(b), y, H),
+        TOL,
+    )?;
 
     let (_, ja, jb) = x.plus_jac(xi);
-    close("plus/X", &ja, &numerical::jacobian(|a: &G| a.plus(xi), x, H), TOL)?;
+    close(
+        "plus/X",
+        &ja,
+        &numerical::jacobian(|a: &G| a.plus(xi), x, H),
+        TOL,
+    )?;
     close("plus/xi", &jb, &num_jac_vec(|v| x.plus(v), xi, H), TOL)?;
 
     let (_, ja, jb) = x.minus_jac(y);
-    close("minus/X", &ja, &numerical::jacobian_to_vector(|a: &G| a.minus(y), x, H), TOL)?;
-    close("minus/Y", &jb, &numerical::jacobian_to_vector(|b: &G| x.minus(b), y, H), TOL)?;
+    close(
+        "minus/X",
+        &ja,
+        &numerical::jacobian_to_vector(|a: &G| a.minus(y), x, H),
+        TOL,
+    )?;
+    close(
+        "minus/Y",
+        &jb,
+        &numerical::jacobian_to_vector(|b: &G| x.minus(b), y, H),
+        TOL,
+    )?;
 
     let jr = G::right_jacobian(xi);
     let jl = G::left_jacobian(xi);
     let jri = G::right_jacobian_inv(xi);
     let jli = G::left_jacobian_inv(xi);
-    close("right_jacobian", &jr, &num_jac_vec(|v| G::exp(v), xi, H), TOL)?;
+    close(
+        "right_jacobian",
+        &jr,
+        &num_jac_vec(|v| G::exp(v), xi, H),
+        TOL,
+    )?;
     let exp_inv = G::exp(xi).inverse();
     close(
         "left_jacobian",
@@ -150,14 +200,24 @@ fn check_trait_jacobians<G: LieGroup<D>, const D: usize>(
 fn check_act_jacobians_so3(x: &SO3, p: &Vector3<f64>) -> Result<(), String> {
     let (out, jx, jp) = x.act_jac(p);
     close("act value", &out, &x.act(p), 1e-14)?;
-    close("act/X", &jx, &numerical::jacobian_to_vector(|a: &SO3| a.act(p), x, H), TOL)?;
+    close(
+        "act/X",
+        &jx,
+        &numerical::jacobian_to_vector(|a: &SO3| a.act(p), x, H),
+        TOL,
+    )?;
     close("act/p", &jp, &num_jac_vv(|q| x.act(q), p, H), TOL)
 }
 
 fn check_act_jacobians_se3(x: &SE3, p: &Vector3<f64>) -> Result<(), String> {
     let (out, jx, jp) = x.act_jac(p);
     close("act value", &out, &x.act(p), 1e-14)?;
-    close("act/X", &jx, &numerical::jacobian_to_vector(|a: &SE3| a.act(p), x, H), TOL)?;
+    close(
+        "act/X",
+        &jx,
+        &numerical::jacobian_to_vector(|a: &SE3| a.act(p), x, H),
+        TOL,
+    )?;
     close("act/p", &jp, &num_jac_vv(|q| x.act(q), p, H), TOL)
 }
 
@@ -174,10 +234,16 @@ fn check_axioms<G: LieGroup<D>, const D: usize>(
         if v <= tol {
             Ok(())
         } else {
-            Err(format!("{what}: {v:e} > {tol:e} (x = {x:?}, y = {y:?}, z = {z:?})"))
+            Err(format!(
+                "{what}: {v:e} > {tol:e} (x = {x:?}, y = {y:?}, z = {z:?})"
+            ))
         }
     };
-    chk("associativity", d(&x.compose(y).compose(z), &x.compose(&y.compose(z))), 1e-10)?;
+    chk(
+        "associativity",
+        d(&x.compose(y).compose(z), &x.compose(&y.compose(z))),
+        1e-10,
+    )?;
     chk("left identity", d(&e.compose(x), x), 1e-12)?;
     chk("right identity", d(&x.compose(&e), x), 1e-12)?;
     chk("right inverse", x.compose(&x.inverse()).log().norm(), 1e-10)?;
@@ -189,7 +255,11 @@ fn check_axioms<G: LieGroup<D>, const D: usize>(
     // Ad(X) ξ = Log(X Exp(ξ) X⁻¹) (ξ's rotation inside the injectivity radius).
     let lhs = x.adjoint() * xi;
     let rhs = x.compose(&G::exp(xi)).compose(&x.inverse()).log();
-    chk("Ad(X) ξ = Log(X Exp ξ X⁻¹)", (lhs - rhs).norm() / rhs.norm().max(1.0), 1e-9)?;
+    chk(
+        "Ad(X) ξ = Log(X Exp ξ X⁻¹)",
+        (lhs - rhs).norm() / rhs.norm().max(1.0),
+        1e-9,
+    )?;
     chk(
         "Ad(XY) = Ad(X)Ad(Y)",
         rel(&x.compose(y).adjoint(), &(x.adjoint() * y.adjoint())),
@@ -209,9 +279,8 @@ fn vec3(r: f64) -> impl Strategy<Value = Vector3<f64>> {
 /// A rotation vector with angle in `[0, max_angle]` and a uniformly spread axis.
 fn rotvec(max_angle: f64) -> impl Strategy<Value = Vector3<f64>> {
     (
-        prop::array::uniform3(-1.0..1.0f64).prop_filter("axis", |a| {
-            Vector3::from(*a).norm() > 1e-3
-        }),
+        prop::array::uniform3(-1.0..1.0f64)
+            .prop_filter("axis", |a| Vector3::from(*a).norm() > 1e-3),
         0.0..max_angle,
     )
         .prop_map(|(a, t)| Vector3::from(a).normalize() * t)
@@ -424,7 +493,10 @@ fn so3_edge_cases_exp_log() {
         let back = r.log();
         assert!(all_finite(&back), "θ = {theta}");
         if theta < PI {
-            assert!((back - v).norm() <= 1e-15_f64.max(1e-12 * theta), "θ = {theta}: {back}");
+            assert!(
+                (back - v).norm() <= 1e-15_f64.max(1e-12 * theta),
+                "θ = {theta}: {back}"
+            );
         } else {
             // Exactly π: either of the two equivalent tangents.
             assert!(
@@ -439,9 +511,15 @@ fn so3_edge_cases_exp_log() {
         let jri = SO3::right_jacobian_inv(&v);
         assert!(all_finite(&jr) && all_finite(&jri));
         close("J_r J_r⁻¹", &(jr * jri), &Matrix3::identity(), 1e-12).unwrap();
-        close("J_l J_l⁻¹", &(SO3::left_jacobian(&v) * SO3::left_jacobian_inv(&v)), &Matrix3::identity(), 1e-12).unwrap();
+        close(
+            "J_l J_l⁻¹",
+            &(SO3::left_jacobian(&v) * SO3::left_jacobian_inv(&v)),
+            &Matrix3::identity(),
+            1e-12,
+        )
+        .unwrap();
         // Exp is smooth everywhere, so its Jacobian is checked directly at every angle.
-        close("J_r", &jr, &num_jac_vec(|u| SO3::exp(u), &v, H), TOL).unwrap();
+        close("J_r", &jr, &num_jac_vec(SO3::exp, &v, H), TOL).unwrap();
     }
 }
 
@@ -460,19 +538,55 @@ fn so3_edge_cases_jacobians() {
             // numerically verified J_r(Log X) of Exp, which is smooth there. Everything not
             // involving Log at X is still checked by central differences.
             let v = x.log();
-            let jnum = num_jac_vec(|u| SO3::exp(u), &v, H);
+            let jnum = num_jac_vec(SO3::exp, &v, H);
             let (_, jl) = x.log_jac();
-            close("log_jac ≈ (J_r num)⁻¹", &(jl * jnum), &Matrix3::identity(), TOL).unwrap();
+            close(
+                "log_jac ≈ (J_r num)⁻¹",
+                &(jl * jnum),
+                &Matrix3::identity(),
+                TOL,
+            )
+            .unwrap();
             let (_, ja, jb) = x.compose_jac(&y);
-            close("compose/X", &ja, &numerical::jacobian(|a: &SO3| a.compose(&y), &x, H), TOL).unwrap();
-            close("compose/Y", &jb, &numerical::jacobian(|b: &SO3| x.compose(b), &y, H), TOL).unwrap();
+            close(
+                "compose/X",
+                &ja,
+                &numerical::jacobian(|a: &SO3| a.compose(&y), &x, H),
+                TOL,
+            )
+            .unwrap();
+            close(
+                "compose/Y",
+                &jb,
+                &numerical::jacobian(|b: &SO3| x.compose(b), &y, H),
+                TOL,
+            )
+            .unwrap();
             let (_, ji) = x.inverse_jac();
-            close("inverse", &ji, &numerical::jacobian(|a: &SO3| a.inverse(), &x, H), TOL).unwrap();
+            close(
+                "inverse",
+                &ji,
+                &numerical::jacobian(|a: &SO3| a.inverse(), &x, H),
+                TOL,
+            )
+            .unwrap();
             let (_, ja, jb) = x.plus_jac(&xi);
-            close("plus/X", &ja, &numerical::jacobian(|a: &SO3| a.plus(&xi), &x, H), TOL).unwrap();
+            close(
+                "plus/X",
+                &ja,
+                &numerical::jacobian(|a: &SO3| a.plus(&xi), &x, H),
+                TOL,
+            )
+            .unwrap();
             close("plus/xi", &jb, &num_jac_vec(|u| x.plus(u), &xi, H), TOL).unwrap();
             let (_, jm_a, _) = x.minus_jac(&SO3::identity());
-            close("minus/X ≈ (J_r num)⁻¹", &(jm_a * jnum), &Matrix3::identity(), TOL).unwrap();
+            close(
+                "minus/X ≈ (J_r num)⁻¹",
+                &(jm_a * jnum),
+                &Matrix3::identity(),
+                TOL,
+            )
+            .unwrap();
         }
         check_act_jacobians_so3(&x, &Vector3::new(0.3, -1.0, 2.0)).unwrap();
     }
@@ -489,7 +603,10 @@ fn se3_edge_cases() {
         let back = x.log();
         assert!(all_finite(&back), "θ = {theta}");
         if theta < PI {
-            assert!((back - xi).norm() <= 1e-7 * xi.norm(), "θ = {theta}: {back}");
+            assert!(
+                (back - xi).norm() <= 1e-7 * xi.norm(),
+                "θ = {theta}: {back}"
+            );
         }
         assert!(SE3::exp(&back).abs_diff_eq(&x, 1e-9), "θ = {theta}");
         let jr = SE3::right_jacobian(&xi);
@@ -497,7 +614,7 @@ fn se3_edge_cases() {
         assert!(all_finite(&jr) && all_finite(&jri));
         let eye = SMatrix::<f64, 6, 6>::identity();
         close("J_r J_r⁻¹", &(jr * jri), &eye, 1e-10).unwrap();
-        close("J_r", &jr, &num_jac_vec(|u| SE3::exp(u), &xi, H), TOL).unwrap();
+        close("J_r", &jr, &num_jac_vec(SE3::exp, &xi, H), TOL).unwrap();
         close(
             "J_l",
             &SE3::left_jacobian(&xi),
@@ -510,7 +627,7 @@ fn se3_edge_cases() {
         } else {
             // See so3_edge_cases_jacobians: Log near π is checked against the inverse of the
             // numerical Jacobian of Exp.
-            let jnum = num_jac_vec(|u| SE3::exp(u), &x.log(), H);
+            let jnum = num_jac_vec(SE3::exp, &x.log(), H);
             let (_, jl) = x.log_jac();
             close("log_jac ≈ (J_r num)⁻¹", &(jl * jnum), &eye, TOL).unwrap();
         }
@@ -541,7 +658,11 @@ fn so3_special_quaternions_have_no_nan() {
         let v = r.log();
         assert!(all_finite(&v), "{w} {x} {y} {z}: {v}");
         assert!(v.norm() <= PI + 1e-15);
-        assert!(SO3::exp(&v).abs_diff_eq(&r, 1e-14), "{r} vs {}", SO3::exp(&v));
+        assert!(
+            SO3::exp(&v).abs_diff_eq(&r, 1e-14),
+            "{r} vs {}",
+            SO3::exp(&v)
+        );
         assert!(all_finite(&SO3::right_jacobian_inv(&v)));
         assert!(all_finite(&SO3::right_jacobian(&v)));
         let x_se3 = SE3::from_parts(r, Vector3::new(1.0, -2.0, 3.0));
@@ -550,7 +671,11 @@ fn so3_special_quaternions_have_no_nan() {
     }
     // w = 0 exactly is a half-turn: angle π, Log of norm π along the vector part.
     let half_turn = SO3::from_quaternion_wxyz(0.0, 0.0, 0.6, 0.8).unwrap();
-    assert_relative_eq!(half_turn.log(), Vector3::new(0.0, 0.6, 0.8) * PI, epsilon = 1e-15);
+    assert_relative_eq!(
+        half_turn.log(),
+        Vector3::new(0.0, 0.6, 0.8) * PI,
+        epsilon = 1e-15
+    );
     // w < 0 maps to the shorter rotation: −q and q have the same Log.
     let q = SO3::from_quaternion_wxyz_normalize(-0.9, 0.1, 0.2, 0.3).unwrap();
     let mq = SO3::from_quaternion_wxyz_normalize(0.9, -0.1, -0.2, -0.3).unwrap();
@@ -581,15 +706,27 @@ fn normalisation_drift_after_a_million_compositions() {
     let drift = (acc.quaternion().into_inner().norm() - 1.0).abs();
     let fixed = acc.normalized();
     let fixed_drift = (fixed.quaternion().into_inner().norm() - 1.0).abs();
-    assert!(fixed_drift <= 4.0 * f64::EPSILON, "after normalized(): {fixed_drift:e}");
+    assert!(
+        fixed_drift <= 4.0 * f64::EPSILON,
+        "after normalized(): {fixed_drift:e}"
+    );
     assert!(fixed_drift <= drift.max(4.0 * f64::EPSILON));
     // All steps commute (same axis), so the product is Exp(n · step).
     let want = SO3::exp(&(step_vec * f64::from(n)));
     assert!(fixed.distance(&want) < 1e-8, "{}", fixed.distance(&want));
     assert!(all_finite(&acc.log()));
-    let se3_drift = (acc_se3.normalized().rotation().quaternion().into_inner().norm() - 1.0).abs();
+    let se3_drift = (acc_se3
+        .normalized()
+        .rotation()
+        .quaternion()
+        .into_inner()
+        .norm()
+        - 1.0)
+        .abs();
     assert!(se3_drift <= 4.0 * f64::EPSILON);
-    println!("quaternion norm drift after {n} compositions: {drift:e}; after normalized(): {fixed_drift:e}");
+    println!(
+        "quaternion norm drift after {n} compositions: {drift:e}; after normalized(): {fixed_drift:e}"
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -620,7 +757,11 @@ fn so3_constructors() {
 
     // Matrices.
     let r = SO3::from_rpy(0.1, -0.4, 2.0);
-    assert!(SO3::try_from_matrix(&r.matrix()).unwrap().abs_diff_eq(&r, 1e-14));
+    assert!(
+        SO3::try_from_matrix(&r.matrix())
+            .unwrap()
+            .abs_diff_eq(&r, 1e-14)
+    );
     assert!(matches!(
         SO3::try_from_matrix(&(-Matrix3::identity())),
         Err(ManifoldError::NotRotation { .. })
@@ -631,13 +772,19 @@ fn so3_constructors() {
     ));
     let mut bad = Matrix3::identity();
     bad[(0, 1)] = f64::NAN;
-    assert!(matches!(SO3::try_from_matrix(&bad), Err(ManifoldError::NonFinite { .. })));
+    assert!(matches!(
+        SO3::try_from_matrix(&bad),
+        Err(ManifoldError::NonFinite { .. })
+    ));
     assert!(SO3::try_from_matrix(&(Matrix3::identity() * (1.0 + 1e-8))).is_ok());
 
     // Axis-angle and roll-pitch-yaw.
     let a = SO3::from_axis_angle(&Vector3::new(0.0, 0.0, 2.0), 0.7);
     assert_relative_eq!(a.log(), Vector3::new(0.0, 0.0, 0.7), epsilon = 1e-15);
-    assert_eq!(SO3::from_axis_angle(&Vector3::zeros(), 1.0), SO3::identity());
+    assert_eq!(
+        SO3::from_axis_angle(&Vector3::zeros(), 1.0),
+        SO3::identity()
+    );
     let (roll, pitch, yaw) = (0.3, -0.5, 1.2);
     let rpy = SO3::from_rpy(roll, pitch, yaw);
     let want = SO3::exp(&(Vector3::z() * yaw))
@@ -653,10 +800,15 @@ fn so3_constructors() {
     assert_eq!(SO3::default(), SO3::identity());
     assert_eq!(SE3::default(), SE3::identity());
     let v = Vector3::new(0.1, 0.2, 0.3);
-    assert_eq!(SO3::hat(&v) * Vector3::new(1.0, -1.0, 2.0), v.cross(&Vector3::new(1.0, -1.0, 2.0)));
+    assert_eq!(
+        SO3::hat(&v) * Vector3::new(1.0, -1.0, 2.0),
+        v.cross(&Vector3::new(1.0, -1.0, 2.0))
+    );
     assert_relative_eq!(
         SO3::exp(&v).matrix(),
-        UnitQuaternion::from_scaled_axis(v).to_rotation_matrix().into_inner(),
+        UnitQuaternion::from_scaled_axis(v)
+            .to_rotation_matrix()
+            .into_inner(),
         epsilon = 1e-15
     );
     assert_relative_eq!(
@@ -713,7 +865,10 @@ fn se3_constructors_and_matrix_forms() {
 fn serde_formats_and_rejections() {
     let r = SO3::from_quaternion_wxyz(0.0, 0.6, 0.0, 0.8).unwrap();
     let v: serde_json::Value = serde_json::to_value(r).unwrap();
-    assert_eq!(v, serde_json::json!({ "w": 0.0, "x": 0.6, "y": 0.0, "z": 0.8 }));
+    assert_eq!(
+        v,
+        serde_json::json!({ "w": 0.0, "x": 0.6, "y": 0.0, "z": 0.8 })
+    );
 
     let x = SE3::from_parts(SO3::identity(), Vector3::new(1.0, 2.0, 3.0));
     let v: serde_json::Value = serde_json::to_value(x).unwrap();
@@ -754,12 +909,11 @@ fn serde_formats_and_rejections() {
     use serde::de::IntoDeserializer;
     use std::collections::BTreeMap;
     let map: BTreeMap<&str, f64> = [("w", f64::NAN), ("x", 0.0), ("y", 0.0), ("z", 0.0)].into();
-    let res = SO3::deserialize(
-        IntoDeserializer::<serde::de::value::Error>::into_deserializer(map),
-    );
+    let res = SO3::deserialize(IntoDeserializer::<serde::de::value::Error>::into_deserializer(map));
     let e = res.unwrap_err();
     assert!(e.to_string().contains("finite"), "{e}");
-    let map: BTreeMap<&str, f64> = [("w", 1.0), ("x", f64::INFINITY), ("y", 0.0), ("z", 0.0)].into();
+    let map: BTreeMap<&str, f64> =
+        [("w", 1.0), ("x", f64::INFINITY), ("y", 0.0), ("z", 0.0)].into();
     assert!(
         SO3::deserialize(IntoDeserializer::<serde::de::value::Error>::into_deserializer(map))
             .is_err()
@@ -783,7 +937,11 @@ fn approx_traits() {
     let y = SE3::from_parts(minus_r, Vector3::new(1.0, 2.0, 3.0 + 1e-10));
     assert_relative_eq!(x, y, epsilon = 1e-9);
     assert!(!x.abs_diff_eq(&y, 1e-12));
-    assert!(!x.relative_eq(&SE3::from_parts(r, Vector3::new(1e6, 2.0, 3.0)), 1e-12, 1e-12));
+    assert!(!x.relative_eq(
+        &SE3::from_parts(r, Vector3::new(1e6, 2.0, 3.0)),
+        1e-12,
+        1e-12
+    ));
 }
 
 #[test]
@@ -796,7 +954,10 @@ fn display() {
         format!("{x:.1}"),
         "SE3(translation: [1.0, 2.5, -3.0], rotation: SO3(w: 1.0, x: 0.0, y: 0.0, z: 0.0))"
     );
-    assert_eq!(format!("{x}"), "SE3(translation: [1, 2.5, -3], rotation: SO3(w: 1, x: 0, y: 0, z: 0))");
+    assert_eq!(
+        format!("{x}"),
+        "SE3(translation: [1, 2.5, -3], rotation: SO3(w: 1, x: 0, y: 0, z: 0))"
+    );
 }
 
 #[test]
@@ -808,7 +969,11 @@ fn adjoint_block_structure() {
     let t = x.translation();
     assert_relative_eq!(ad.fixed_view::<3, 3>(0, 0).into_owned(), r);
     assert_relative_eq!(ad.fixed_view::<3, 3>(3, 3).into_owned(), r);
-    assert_relative_eq!(ad.fixed_view::<3, 3>(0, 3).into_owned(), SO3::hat(&t) * r, epsilon = 1e-15);
+    assert_relative_eq!(
+        ad.fixed_view::<3, 3>(0, 3).into_owned(),
+        SO3::hat(&t) * r,
+        epsilon = 1e-15
+    );
     assert_eq!(ad.fixed_view::<3, 3>(3, 0).into_owned(), Matrix3::zeros());
     // X · Exp(ξ) = Exp(Ad(X) ξ) · X.
     let xi = Vector6::new(0.1, 0.2, -0.3, 0.2, -0.1, 0.3);
