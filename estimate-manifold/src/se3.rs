@@ -272,7 +272,7 @@ impl LieGroup<6> for SE3 {
     }
 
     /// `J_r(ρ, φ) = J_l(−ρ, −φ) = [[J_r(φ), Q(−ρ, −φ)], [0, J_r(φ)]]` (Solà et al. 2018,
-    /// App. D), with `Q` of [`q_block`]'s closed form (Taylor near `φ = 0`).
+    /// App. D), with `Q` the Barfoot–Solà closed form (Taylor near `φ = 0`).
     fn right_jacobian(xi: &SVector<f64, 6>) -> SMatrix<f64, 6, 6> {
         let (rho, phi) = split(xi);
         let j = so3_left_jacobian(&(-phi));

@@ -27,6 +27,10 @@ const SMALL_ANGLE: f64 = 1e-2;
 /// including `θ = π`. `Log` always returns the rotation vector of the shorter rotation
 /// (`‖θ‖ ≤ π`), whatever the sign of the stored quaternion.
 ///
+/// `==` (derived) compares the stored quaternion components, so `q` and `−q` — the same
+/// rotation — are unequal under it; the [`approx`] traits compare rotations through the angle of
+/// `R₁⁻¹ R₂` instead.
+///
 /// # Example
 /// ```
 /// use estimate_manifold::{LieGroup, Manifold, SO3};
@@ -464,6 +468,7 @@ impl LieGroup<3> for SO3 {
 
     /// `J_r⁻¹(θ) = I + ½ θ^∧ + (1/θ² − (1 + cos θ)/(2θ sin θ)) (θ^∧)²` (Solà et al. 2018,
     /// App. B), with the coefficient evaluated as `1/θ² − cot(θ/2)/(2θ)`, exact at `θ = π`.
+    /// (`J_r` itself is singular at `θ = 2π`, beyond anything [`log`](LieGroup::log) returns.)
     fn right_jacobian_inv(xi: &SVector<f64, 3>) -> SMatrix<f64, 3, 3> {
         so3_left_jacobian_inv(&(-xi))
     }
