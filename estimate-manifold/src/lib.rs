@@ -36,24 +36,10 @@ mod dynamic;
 mod error;
 mod lie_group;
 pub mod numerical;
-mod product;
-mod rn;
-mod sampling;
-mod se2;
-mod se3;
-mod so2;
-mod so3;
 
 pub use dynamic::{DynManifold, Erased};
 pub use error::ManifoldError;
 pub use lie_group::{LieGroup, Manifold};
-pub use product::Product;
-pub use rn::Rn;
-pub use sampling::{UniformRotation, sample_gaussian};
-pub use se2::SE2;
-pub use se3::SE3;
-pub use so2::SO2;
-pub use so3::SO3;
 
 /// Re-exported nalgebra, so downstream crates use the exact version these types are built on.
 pub use nalgebra;
