@@ -8,10 +8,25 @@
 //! here: those are in `estimate-sensors`, `estimate-fusion` and `estimate-graph`, which depend on
 //! this crate, and the runner finds them only through the registry.
 
+mod belief;
 mod factor;
+mod noise;
+mod residual;
+mod robust;
+pub mod testing;
 mod key;
 mod values;
 
+pub use belief::Belief;
 pub use factor::{Evaluation, Factor, FactorError, Linearization};
+pub use noise::{Diagonal, Gaussian, Isotropic, NoiseConfig, NoiseError, NoiseModel};
+pub use residual::{
+    BetweenResidual, BinaryFactor, FactorBuildError, PriorResidual, Residual1, Residual2,
+    UnaryFactor,
+};
+pub use robust::{
+    Cauchy, Dcs, GemanMcClure, Huber, RobustConfig, RobustError, RobustKernel, RobustKind, Tukey,
+    Welsch,
+};
 pub use key::Key;
 pub use values::{Values, ValuesError};
