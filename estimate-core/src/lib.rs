@@ -16,6 +16,9 @@ mod robust;
 pub mod testing;
 mod key;
 mod values;
+pub mod metrics;
+pub mod output;
+mod trajectory;
 
 pub use belief::Belief;
 pub use factor::{Evaluation, Factor, FactorError, Linearization};
@@ -30,3 +33,6 @@ pub use robust::{
 };
 pub use key::Key;
 pub use values::{Values, ValuesError};
+pub use metrics::{Alignment, Delta, EvalOptions, EvalSummary, MetricsError, evaluate};
+pub use output::{OutputError, write_atomic};
+pub use trajectory::{KittiStamps, Trajectory, TrajectoryError};
