@@ -15,6 +15,7 @@ pub enum RobustKind {
     /// [`Cauchy`], parameter `c`.
     Cauchy,
     /// [`GemanMcClure`], parameter `c`.
+    #[serde(rename = "geman_mcclure")]
     GemanMcClure,
     /// [`Tukey`], parameter `c`.
     Tukey,
