@@ -8,8 +8,8 @@ mod vec2;
 use approx::assert_relative_eq;
 use estimate_core::testing::check_factor_jacobians;
 use estimate_core::{
-    BetweenResidual, BinaryFactor, Diagonal, Factor, FactorBuildError, FactorError, Gaussian, Huber,
-    Isotropic, Key, PriorResidual, Residual1, Residual2, RobustKernel, UnaryFactor, Values,
+    BetweenResidual, BinaryFactor, Diagonal, Factor, FactorBuildError, FactorError, Gaussian,
+    Huber, Isotropic, Key, PriorResidual, Residual1, Residual2, RobustKernel, UnaryFactor, Values,
     ValuesError,
 };
 use nalgebra::{DMatrix, DVector, Matrix2, SMatrix, SVector, Vector2, dmatrix, dvector};
@@ -113,11 +113,25 @@ fn binary_linearization_matches_hand_computed_whitening() {
     let z = Vector2::new(2.0, 0.5);
 
     // Diagonal σ = (0.5, 2): whitened r = (2, 0.25), A_a = −diag(2, 0.5), A_b = diag(2, 0.5).
-    let f = BinaryFactor::new(Offset { z }, A, B, Box::new(Diagonal::from_sigmas(&[0.5, 2.0]).unwrap())).unwrap();
+    let f = BinaryFactor::new(
+        Offset { z },
+        A,
+        B,
+        Box::new(Diagonal::from_sigmas(&[0.5, 2.0]).unwrap()),
+    )
+    .unwrap();
     let lin = f.linearize(&v).unwrap();
     assert_relative_eq!(lin.residual, dvector![2.0, 0.25], epsilon = 1e-15);
-    assert_relative_eq!(lin.jacobians[0], dmatrix![-2.0, 0.0; 0.0, -0.5], epsilon = 1e-15);
-    assert_relative_eq!(lin.jacobians[1], dmatrix![2.0, 0.0; 0.0, 0.5], epsilon = 1e-15);
+    assert_relative_eq!(
+        lin.jacobians[0],
+        dmatrix![-2.0, 0.0; 0.0, -0.5],
+        epsilon = 1e-15
+    );
+    assert_relative_eq!(
+        lin.jacobians[1],
+        dmatrix![2.0, 0.0; 0.0, 0.5],
+        epsilon = 1e-15
+    );
     assert_relative_eq!(f.error(&v).unwrap(), 0.5 * (4.0 + 0.0625), epsilon = 1e-15);
 
     // Full information Ω = [[4, 2], [2, 5]] = Rᵀ R, R = [[2, 1], [0, 2]]: R r = (2.5, 1).
@@ -130,8 +144,16 @@ fn binary_linearization_matches_hand_computed_whitening() {
     .unwrap();
     let lin = f.linearize(&v).unwrap();
     assert_relative_eq!(lin.residual, dvector![2.5, 1.0], epsilon = 1e-12);
-    assert_relative_eq!(lin.jacobians[0], dmatrix![-2.0, -1.0; 0.0, -2.0], epsilon = 1e-12);
-    assert_relative_eq!(lin.jacobians[1], dmatrix![2.0, 1.0; 0.0, 2.0], epsilon = 1e-12);
+    assert_relative_eq!(
+        lin.jacobians[0],
+        dmatrix![-2.0, -1.0; 0.0, -2.0],
+        epsilon = 1e-12
+    );
+    assert_relative_eq!(
+        lin.jacobians[1],
+        dmatrix![2.0, 1.0; 0.0, 2.0],
+        epsilon = 1e-12
+    );
     assert_relative_eq!(f.error(&v).unwrap(), 0.5 * 7.25, epsilon = 1e-12);
 
     // With Huber k = 1: d² = 7.25, w = 1/√7.25, everything scaled by √w; cost ½ (2k d − k²).
@@ -140,7 +162,11 @@ fn binary_linearization_matches_hand_computed_whitening() {
     let s = (1.0 / d).sqrt();
     let lin = f.linearize(&v).unwrap();
     assert_relative_eq!(lin.residual, dvector![2.5 * s, s], epsilon = 1e-12);
-    assert_relative_eq!(lin.jacobians[1], dmatrix![2.0 * s, s; 0.0, 2.0 * s], epsilon = 1e-12);
+    assert_relative_eq!(
+        lin.jacobians[1],
+        dmatrix![2.0 * s, s; 0.0, 2.0 * s],
+        epsilon = 1e-12
+    );
     assert_relative_eq!(f.error(&v).unwrap(), 0.5 * (2.0 * d - 1.0), epsilon = 1e-12);
     assert_eq!(f.robust().unwrap().name(), "huber");
     assert_eq!(f.keys(), &[A, B]);
@@ -151,10 +177,21 @@ fn binary_linearization_matches_hand_computed_whitening() {
 #[test]
 fn evaluate_returns_raw_residual_and_jacobians() {
     let v = values(V2::new(1.0, 2.0), V2::new(4.0, 3.0));
-    let f = BinaryFactor::new(Offset { z: Vector2::zeros() }, A, B, Box::new(Isotropic::from_sigma(2, 0.1).unwrap())).unwrap();
+    let f = BinaryFactor::new(
+        Offset {
+            z: Vector2::zeros(),
+        },
+        A,
+        B,
+        Box::new(Isotropic::from_sigma(2, 0.1).unwrap()),
+    )
+    .unwrap();
     let e = f.evaluate(&v, true).unwrap();
     assert_eq!(e.residual, dvector![3.0, 1.0]);
-    assert_eq!(e.jacobians, vec![-DMatrix::identity(2, 2), DMatrix::identity(2, 2)]);
+    assert_eq!(
+        e.jacobians,
+        vec![-DMatrix::identity(2, 2), DMatrix::identity(2, 2)]
+    );
     assert!(f.evaluate(&v, false).unwrap().jacobians.is_empty());
 }
 
@@ -163,12 +200,28 @@ fn numerical_fallback_is_used_when_jacobians_return_none() {
     let (a, b) = (V2::new(0.7, -0.4), V2::new(1.3, 2.1));
     let v = values(a, b);
     let noise = || Box::new(Isotropic::from_sigma(2, 1.0).unwrap());
-    let numeric = BinaryFactor::new(Curvy { analytic: Analytic::None }, A, B, noise()).unwrap();
+    let numeric = BinaryFactor::new(
+        Curvy {
+            analytic: Analytic::None,
+        },
+        A,
+        B,
+        noise(),
+    )
+    .unwrap();
     assert!(numeric.residual().jacobians(&a, &b).is_none());
     let e = numeric.evaluate(&v, true).unwrap();
     let (ja, jb) = Curvy::exact(&a, &b);
-    assert_relative_eq!(e.jacobians[0], DMatrix::from_column_slice(2, 2, ja.as_slice()), epsilon = 1e-8);
-    assert_relative_eq!(e.jacobians[1], DMatrix::from_column_slice(2, 2, jb.as_slice()), epsilon = 1e-8);
+    assert_relative_eq!(
+        e.jacobians[0],
+        DMatrix::from_column_slice(2, 2, ja.as_slice()),
+        epsilon = 1e-8
+    );
+    assert_relative_eq!(
+        e.jacobians[1],
+        DMatrix::from_column_slice(2, 2, jb.as_slice()),
+        epsilon = 1e-8
+    );
 
     // Unary too: d√x/dx = 1/(2√x).
     let u = UnaryFactor::new(SqrtX, A, Box::new(Isotropic::from_sigma(1, 1.0).unwrap())).unwrap();
@@ -182,10 +235,26 @@ fn numerical_fallback_is_used_when_jacobians_return_none() {
 fn jacobian_check_passes_for_correct_and_fails_for_wrong_jacobians() {
     let v = values(V2::new(0.7, -0.4), V2::new(1.3, 2.1));
     let noise = || Box::new(Isotropic::from_sigma(2, 0.3).unwrap());
-    let good = BinaryFactor::new(Curvy { analytic: Analytic::Correct }, A, B, noise()).unwrap();
+    let good = BinaryFactor::new(
+        Curvy {
+            analytic: Analytic::Correct,
+        },
+        A,
+        B,
+        noise(),
+    )
+    .unwrap();
     check_factor_jacobians(&good, &v, 1e-6).unwrap();
 
-    let bad = BinaryFactor::new(Curvy { analytic: Analytic::Wrong }, A, B, noise()).unwrap();
+    let bad = BinaryFactor::new(
+        Curvy {
+            analytic: Analytic::Wrong,
+        },
+        A,
+        B,
+        noise(),
+    )
+    .unwrap();
     let msg = check_factor_jacobians(&bad, &v, 1e-6).unwrap_err();
     assert!(msg.contains("curvy"), "{msg}");
     assert!(msg.contains("x1"), "{msg}");
@@ -204,7 +273,11 @@ fn prior_and_between_on_a_test_group() {
     )
     .unwrap();
     assert_eq!(prior.name(), "prior_v2");
-    assert_relative_eq!(prior.evaluate(&v, false).unwrap().residual, dvector![-0.3, -1.4], epsilon = 1e-12);
+    assert_relative_eq!(
+        prior.evaluate(&v, false).unwrap().residual,
+        dvector![-0.3, -1.4],
+        epsilon = 1e-12
+    );
     check_factor_jacobians(&prior, &v, 1e-6).unwrap();
 
     let between = BinaryFactor::new(
@@ -215,7 +288,11 @@ fn prior_and_between_on_a_test_group() {
     )
     .unwrap();
     assert_eq!(between.name(), "between_v2");
-    assert_relative_eq!(between.evaluate(&v, false).unwrap().residual, dvector![0.1, 0.5], epsilon = 1e-12);
+    assert_relative_eq!(
+        between.evaluate(&v, false).unwrap().residual,
+        dvector![0.1, 0.5],
+        epsilon = 1e-12
+    );
     check_factor_jacobians(&between, &v, 1e-6).unwrap();
 }
 
@@ -224,36 +301,91 @@ fn nan_residual_is_non_finite_naming_the_factor() {
     let u = UnaryFactor::new(SqrtX, A, Box::new(Isotropic::from_sigma(1, 1.0).unwrap())).unwrap();
     let mut v = Values::new();
     v.insert(A, V2::new(-1.0, 0.0));
-    for err in [u.error(&v).unwrap_err(), u.linearize(&v).unwrap_err(), u.evaluate(&v, true).unwrap_err()] {
+    for err in [
+        u.error(&v).unwrap_err(),
+        u.linearize(&v).unwrap_err(),
+        u.evaluate(&v, true).unwrap_err(),
+    ] {
         match &err {
             FactorError::NonFinite { factor, keys, what } => {
-                assert_eq!((factor.as_str(), keys.as_slice(), *what), ("sqrt_x", &[A][..], "residual"));
+                assert_eq!(
+                    (factor.as_str(), keys.as_slice(), *what),
+                    ("sqrt_x", &[A][..], "residual")
+                );
             }
             other => panic!("expected NonFinite, got {other:?}"),
         }
         assert!(err.to_string().contains("sqrt_x"));
     }
-    assert!(check_factor_jacobians(&u, &v, 1e-6).unwrap_err().contains("sqrt_x"));
+    assert!(
+        check_factor_jacobians(&u, &v, 1e-6)
+            .unwrap_err()
+            .contains("sqrt_x")
+    );
 }
 
 #[test]
 fn build_errors_are_typed() {
-    let e = BinaryFactor::new(Offset { z: Vector2::zeros() }, A, B, Box::new(Isotropic::from_sigma(3, 1.0).unwrap())).unwrap_err();
-    assert_eq!(e, FactorBuildError::NoiseDimension { factor: "offset".to_owned(), residual: 2, noise: 3 });
-    let e = BinaryFactor::new(Offset { z: Vector2::zeros() }, A, A, Box::new(Isotropic::from_sigma(2, 1.0).unwrap())).unwrap_err();
-    assert_eq!(e, FactorBuildError::DuplicateKey { factor: "offset".to_owned(), key: A });
+    let e = BinaryFactor::new(
+        Offset {
+            z: Vector2::zeros(),
+        },
+        A,
+        B,
+        Box::new(Isotropic::from_sigma(3, 1.0).unwrap()),
+    )
+    .unwrap_err();
+    assert_eq!(
+        e,
+        FactorBuildError::NoiseDimension {
+            factor: "offset".to_owned(),
+            residual: 2,
+            noise: 3
+        }
+    );
+    let e = BinaryFactor::new(
+        Offset {
+            z: Vector2::zeros(),
+        },
+        A,
+        A,
+        Box::new(Isotropic::from_sigma(2, 1.0).unwrap()),
+    )
+    .unwrap_err();
+    assert_eq!(
+        e,
+        FactorBuildError::DuplicateKey {
+            factor: "offset".to_owned(),
+            key: A
+        }
+    );
     assert!(matches!(
         UnaryFactor::new(SqrtX, A, Box::new(Isotropic::from_sigma(2, 1.0).unwrap())),
-        Err(FactorBuildError::NoiseDimension { residual: 1, noise: 2, .. })
+        Err(FactorBuildError::NoiseDimension {
+            residual: 1,
+            noise: 2,
+            ..
+        })
     ));
 }
 
 #[test]
 fn missing_and_mistyped_variables_are_values_errors() {
-    let f = BinaryFactor::new(Offset { z: Vector2::zeros() }, A, B, Box::new(Isotropic::from_sigma(2, 1.0).unwrap())).unwrap();
+    let f = BinaryFactor::new(
+        Offset {
+            z: Vector2::zeros(),
+        },
+        A,
+        B,
+        Box::new(Isotropic::from_sigma(2, 1.0).unwrap()),
+    )
+    .unwrap();
     let mut v = Values::new();
     v.insert(A, V2::new(0.0, 0.0));
-    assert_eq!(f.error(&v).unwrap_err(), FactorError::Values(ValuesError::Missing(B)));
+    assert_eq!(
+        f.error(&v).unwrap_err(),
+        FactorError::Values(ValuesError::Missing(B))
+    );
     let msg = check_factor_jacobians(&f, &v, 1e-6).unwrap_err();
     assert!(msg.contains("offset") && msg.contains("x1"), "{msg}");
 }
@@ -262,9 +394,16 @@ fn missing_and_mistyped_variables_are_values_errors() {
 fn robust_weight_reaches_linearization() {
     // A Tukey outlier gets weight 0: the whitened system vanishes but the cost stays c²/6.
     let v = values(V2::new(0.0, 0.0), V2::new(10.0, 0.0));
-    let f = BinaryFactor::new(Offset { z: Vector2::zeros() }, A, B, Box::new(Isotropic::from_sigma(2, 1.0).unwrap()))
-        .unwrap()
-        .with_robust(Box::new(estimate_core::Tukey::new(3.0).unwrap()));
+    let f = BinaryFactor::new(
+        Offset {
+            z: Vector2::zeros(),
+        },
+        A,
+        B,
+        Box::new(Isotropic::from_sigma(2, 1.0).unwrap()),
+    )
+    .unwrap()
+    .with_robust(Box::new(estimate_core::Tukey::new(3.0).unwrap()));
     let lin = f.linearize(&v).unwrap();
     assert_eq!(lin.residual, DVector::zeros(2));
     assert_relative_eq!(f.error(&v).unwrap(), 1.5, epsilon = 1e-12);

@@ -63,7 +63,11 @@ fn tukey_is_constant_beyond_c() {
 // GTSAM's noiseModel::mEstimator definitions, on the whitened norm e (gtsam/linear/LossFunctions.cpp).
 fn gtsam_huber(k: f64, e: f64) -> (f64, f64) {
     let a = e.abs();
-    if a <= k { (e * e / 2.0, 1.0) } else { (k * a - k * k / 2.0, k / a) }
+    if a <= k {
+        (e * e / 2.0, 1.0)
+    } else {
+        (k * a - k * k / 2.0, k / a)
+    }
 }
 fn gtsam_cauchy(c: f64, e: f64) -> (f64, f64) {
     let c2 = c * c;
@@ -115,13 +119,23 @@ fn every_kernel_matches_gtsam_m_estimators() {
         for (ours, gtsam) in &pairs {
             for e in [0.0, 0.1, 0.5, 1.0, 2.0, 3.0, 7.5, 20.0] {
                 let (rho, w) = gtsam(c, e);
-                assert_relative_eq!(ours.loss(e * e), 2.0 * rho, epsilon = 1e-12, max_relative = 1e-12);
+                assert_relative_eq!(
+                    ours.loss(e * e),
+                    2.0 * rho,
+                    epsilon = 1e-12,
+                    max_relative = 1e-12
+                );
                 assert_relative_eq!(ours.weight(e * e), w, epsilon = 1e-12, max_relative = 1e-12);
                 // IRLS: ψ(e) = dρ_G/de = w(e)·e.
                 let h = 1e-6;
                 if (e - c).abs() > 1e-3 && e > 1e-3 {
                     let psi = (gtsam(c, e + h).0 - gtsam(c, e - h).0) / (2.0 * h);
-                    assert_relative_eq!(psi, ours.weight(e * e) * e, epsilon = 1e-6, max_relative = 1e-6);
+                    assert_relative_eq!(
+                        psi,
+                        ours.weight(e * e) * e,
+                        epsilon = 1e-6,
+                        max_relative = 1e-6
+                    );
                 }
             }
         }
@@ -142,19 +156,35 @@ fn dcs_scaling_is_agarwal_eq_9() {
 #[test]
 fn constructors_reject_bad_parameters() {
     for p in [0.0, -1.0, f64::NAN, f64::INFINITY] {
-        assert!(matches!(Huber::new(p), Err(RobustError::InvalidParameter { kind: "huber", name: "k", .. })));
+        assert!(matches!(
+            Huber::new(p),
+            Err(RobustError::InvalidParameter {
+                kind: "huber",
+                name: "k",
+                ..
+            })
+        ));
         assert!(Cauchy::new(p).is_err());
         assert!(GemanMcClure::new(p).is_err());
         assert!(Tukey::new(p).is_err());
         assert!(Welsch::new(p).is_err());
-        assert!(matches!(Dcs::new(p), Err(RobustError::InvalidParameter { name: "phi", .. })));
+        assert!(matches!(
+            Dcs::new(p),
+            Err(RobustError::InvalidParameter { name: "phi", .. })
+        ));
     }
 }
 
 #[test]
 fn cli_form_parses_and_round_trips() {
     let c: RobustConfig = "huber:1.345".parse().unwrap();
-    assert_eq!(c, RobustConfig { kind: RobustKind::Huber, param: 1.345 });
+    assert_eq!(
+        c,
+        RobustConfig {
+            kind: RobustKind::Huber,
+            param: 1.345
+        }
+    );
     assert_eq!(c.to_string(), "huber:1.345");
     for kind in RobustKind::ALL {
         let text = format!("{kind}:2.5");
@@ -163,19 +193,33 @@ fn cli_form_parses_and_round_trips() {
         assert_eq!(parsed.build().unwrap().name(), kind.name());
         assert_eq!(parsed.to_string(), text);
     }
-    assert_eq!("Geman-McClure:1".parse::<RobustConfig>().unwrap().kind, RobustKind::GemanMcClure);
-    assert_eq!(" Tukey : 4.6851".parse::<RobustConfig>().unwrap().param, 4.6851);
+    assert_eq!(
+        "Geman-McClure:1".parse::<RobustConfig>().unwrap().kind,
+        RobustKind::GemanMcClure
+    );
+    assert_eq!(
+        " Tukey : 4.6851".parse::<RobustConfig>().unwrap().param,
+        4.6851
+    );
 }
 
 #[test]
 fn cli_form_errors_are_typed_and_list_the_kinds() {
     let e = "hubber:1".parse::<RobustConfig>().unwrap_err();
-    assert_eq!(e, RobustError::UnknownKind { found: "hubber".to_owned() });
+    assert_eq!(
+        e,
+        RobustError::UnknownKind {
+            found: "hubber".to_owned()
+        }
+    );
     let msg = e.to_string();
     for name in RobustKind::NAMES {
         assert!(msg.contains(name), "{msg}");
     }
-    assert!(matches!("huber".parse::<RobustConfig>(), Err(RobustError::Syntax { .. })));
+    assert!(matches!(
+        "huber".parse::<RobustConfig>(),
+        Err(RobustError::Syntax { .. })
+    ));
     let e = "huber:abc".parse::<RobustConfig>().unwrap_err();
     assert!(matches!(e, RobustError::Syntax { .. }));
     assert!(e.to_string().contains("huber:1.345"), "{e}");
@@ -193,7 +237,13 @@ struct Graph {
 #[test]
 fn serde_form_parses_and_rejects_unknowns() {
     let g: Graph = toml::from_str(r#"robust = { kind = "huber", param = 1.345 }"#).unwrap();
-    assert_eq!(g.robust, RobustConfig { kind: RobustKind::Huber, param: 1.345 });
+    assert_eq!(
+        g.robust,
+        RobustConfig {
+            kind: RobustKind::Huber,
+            param: 1.345
+        }
+    );
     let k = g.robust.build().unwrap();
     assert_eq!(k.weight(9.0), 1.345 / 3.0);
     let back: Graph = toml::from_str(&toml::to_string(&g).unwrap()).unwrap();
@@ -201,8 +251,12 @@ fn serde_form_parses_and_rejects_unknowns() {
 
     let e = toml::from_str::<Graph>(r#"robust = { kind = "hubber", param = 1.0 }"#).unwrap_err();
     assert!(e.to_string().contains("geman_mcclure"), "{e}");
-    let e = toml::from_str::<Graph>(r#"robust = { kind = "huber", param = 1.0, k = 2 }"#).unwrap_err();
+    let e =
+        toml::from_str::<Graph>(r#"robust = { kind = "huber", param = 1.0, k = 2 }"#).unwrap_err();
     assert!(e.to_string().contains("unknown field"), "{e}");
     let g: Graph = toml::from_str(r#"robust = { kind = "tukey", param = 0.0 }"#).unwrap();
-    assert!(matches!(g.robust.build(), Err(RobustError::InvalidParameter { .. })));
+    assert!(matches!(
+        g.robust.build(),
+        Err(RobustError::InvalidParameter { .. })
+    ));
 }
