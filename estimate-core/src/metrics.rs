@@ -60,7 +60,7 @@ pub enum MetricsError {
         which: &'static str,
         /// What is wrong.
         #[source]
-        source: crate::TrajectoryError,
+        source: Box<crate::TrajectoryError>,
     },
     /// Umeyama alignment is impossible.
     #[error("alignment impossible: {reason}")]
@@ -81,7 +81,9 @@ pub enum MetricsError {
         delta: String,
     },
     /// The RPE delta produced no pair (evo: "empty index list").
-    #[error("RPE delta {delta} produced no pose pair among {poses} associated poses; try a smaller delta")]
+    #[error(
+        "RPE delta {delta} produced no pose pair among {poses} associated poses; try a smaller delta"
+    )]
     NoPairs {
         /// The delta as text.
         delta: String,
@@ -164,7 +166,10 @@ pub fn rotation_angle(pose: &SE3) -> f64 {
     2.0 * q.imag().norm().atan2(q.w.abs())
 }
 
-pub(crate) fn check_pair(reference: &Trajectory, estimate: &Trajectory) -> Result<(), MetricsError> {
+pub(crate) fn check_pair(
+    reference: &Trajectory,
+    estimate: &Trajectory,
+) -> Result<(), MetricsError> {
     if reference.len() != estimate.len() {
         return Err(MetricsError::LengthMismatch {
             reference: reference.len(),
@@ -264,13 +269,13 @@ pub fn evaluate_detailed(
         .validate()
         .map_err(|source| MetricsError::InvalidTrajectory {
             which: "reference",
-            source,
+            source: Box::new(source),
         })?;
     estimate
         .validate()
         .map_err(|source| MetricsError::InvalidTrajectory {
             which: "estimate",
-            source,
+            source: Box::new(source),
         })?;
     let association = associate(
         &reference.stamps,

@@ -102,11 +102,8 @@ mod tests {
     use super::*;
 
     fn scratch(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!(
-            "estimate-output-{}-{}",
-            name,
-            std::process::id()
-        ));
+        let dir =
+            std::env::temp_dir().join(format!("estimate-output-{}-{}", name, std::process::id()));
         let _ = fs::remove_dir_all(&dir);
         fs::create_dir_all(&dir).unwrap();
         dir
@@ -135,7 +132,10 @@ mod tests {
             Err(io::Error::other("simulated failure"))
         })
         .unwrap_err();
-        assert!(matches!(err, OutputError::Io { stage: "write", .. }), "{err}");
+        assert!(
+            matches!(err, OutputError::Io { stage: "write", .. }),
+            "{err}"
+        );
         assert_eq!(fs::read_to_string(&path).unwrap(), "previous content");
         let names: Vec<_> = fs::read_dir(&dir)
             .unwrap()
@@ -159,7 +159,13 @@ mod tests {
     fn missing_directory_is_a_create_error() {
         let dir = scratch("missing");
         let err = write_atomic(dir.join("no/such/dir/x.txt"), |w| w.write_all(b"x")).unwrap_err();
-        assert!(matches!(err, OutputError::Io { stage: "create", .. }));
+        assert!(matches!(
+            err,
+            OutputError::Io {
+                stage: "create",
+                ..
+            }
+        ));
         fs::remove_dir_all(&dir).unwrap();
     }
 

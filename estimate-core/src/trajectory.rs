@@ -52,7 +52,9 @@ pub enum TrajectoryError {
         found: String,
     },
     /// Stamps must be finite and strictly increasing.
-    #[error("{context}: stamp {stamp} at pose {index} does not follow the previous stamp {previous} (stamps must be strictly increasing)")]
+    #[error(
+        "{context}: stamp {stamp} at pose {index} does not follow the previous stamp {previous} (stamps must be strictly increasing)"
+    )]
     NonIncreasingStamp {
         /// Where ("file:line" or "push").
         context: String,

@@ -73,7 +73,13 @@ impl Deviations {
             ("max", s.max),
             ("sse", s.sse),
         ] {
-            self.check(&format!("{prefix}.{name}"), context, ours, f(&evo[name]), 0.0);
+            self.check(
+                &format!("{prefix}.{name}"),
+                context,
+                ours,
+                f(&evo[name]),
+                0.0,
+            );
         }
     }
 }
@@ -98,11 +104,23 @@ fn golden_against_evo() {
 
         // Association: the same pairs, in the same order, duplicates included.
         let assoc = associate(&r.stamps, &e.stamps, max_diff, 0.0).unwrap();
-        assert_eq!(assoc.len() as u64, p["poses_matched"].as_u64().unwrap(), "{name}");
+        assert_eq!(
+            assoc.len() as u64,
+            p["poses_matched"].as_u64().unwrap(),
+            "{name}"
+        );
         let rs: Vec<f64> = assoc.reference.iter().map(|&i| r.stamps[i]).collect();
         let es: Vec<f64> = assoc.estimate.iter().map(|&i| e.stamps[i]).collect();
-        assert_eq!(rs, fvec(&p["matched_ref_stamps"]), "{name}: reference stamps");
-        assert_eq!(es, fvec(&p["matched_est_stamps"]), "{name}: estimate stamps");
+        assert_eq!(
+            rs,
+            fvec(&p["matched_ref_stamps"]),
+            "{name}: reference stamps"
+        );
+        assert_eq!(
+            es,
+            fvec(&p["matched_est_stamps"]),
+            "{name}: estimate stamps"
+        );
 
         for (mode_name, a) in p["alignments"].as_object().unwrap() {
             let mode: Alignment = mode_name.parse().unwrap();
@@ -127,7 +145,13 @@ fn golden_against_evo() {
             }
             let ape = &a["ape_trans"];
             dev.check_stats("ape", &ctx, &report.ate.stats, ape);
-            dev.check_all("ape.errors", &ctx, &report.ate.errors, &fvec(&ape["errors"]), 0.0);
+            dev.check_all(
+                "ape.errors",
+                &ctx,
+                &report.ate.errors,
+                &fvec(&ape["errors"]),
+                0.0,
+            );
 
             for (label, delta) in [
                 ("frames_1", Delta::Frames(1)),
@@ -157,8 +181,13 @@ fn golden_against_evo() {
             let s = evaluate(&r, &e, &opts).unwrap();
             assert_eq!(s.ate_rmse, report.ate.stats.rmse);
             assert_eq!(s.poses_matched as u64, p["poses_matched"].as_u64().unwrap());
-            dev.check("summary.rpe_rot_rmse_deg", &ctx, s.rpe_rot_rmse_deg,
-                f(&a["rpe"]["frames_1"]["rot_deg"]["rmse"]), 0.0);
+            dev.check(
+                "summary.rpe_rot_rmse_deg",
+                &ctx,
+                s.rpe_rot_rmse_deg,
+                f(&a["rpe"]["frames_1"]["rot_deg"]["rmse"]),
+                0.0,
+            );
         }
     }
     eprintln!("max relative deviation from evo per metric:");
@@ -173,7 +202,12 @@ fn se2_alignment_matches_evo_se3_on_planar_pair() {
     let exp = expected();
     let p = &exp["pairs"]["planar"];
     let (r, e) = load_pair(p);
-    assert!(r.positions().iter().chain(&e.positions()).all(|v| v.z == 0.0));
+    assert!(
+        r.positions()
+            .iter()
+            .chain(&e.positions())
+            .all(|v| v.z == 0.0)
+    );
     let a = &p["alignments"]["se3"];
     let opts = EvalOptions {
         align: Alignment::Se2,
@@ -201,7 +235,8 @@ fn helix(n: usize, dt: f64) -> Trajectory {
         let s = k as f64 * dt;
         let q = UnitQuaternion::from_euler_angles(0.1 * s.sin(), 0.05 * s.cos(), 0.3 * s);
         let p = Vector3::new(3.0 * (0.3 * s).cos(), 3.0 * (0.3 * s).sin(), 0.2 * s);
-        t.push(s, SE3::from_parts(SO3::from_quaternion(q), p)).unwrap();
+        t.push(s, SE3::from_parts(SO3::from_quaternion(q), p))
+            .unwrap();
     }
     t
 }
@@ -217,7 +252,12 @@ fn transformed(t: &Trajectory, sim: &metrics::Similarity) -> Trajectory {
 #[test]
 fn trajectory_against_itself_is_all_zero() {
     let t = helix(50, 0.1);
-    for align in [Alignment::None, Alignment::Se2, Alignment::Se3, Alignment::Sim3] {
+    for align in [
+        Alignment::None,
+        Alignment::Se2,
+        Alignment::Se3,
+        Alignment::Sim3,
+    ] {
         let opts = EvalOptions {
             align,
             ..EvalOptions::default()
@@ -225,7 +265,10 @@ fn trajectory_against_itself_is_all_zero() {
         let s = evaluate(&t, &t, &opts).unwrap();
         assert_eq!(s.poses_matched, 50);
         assert!(s.ate_rmse < 1e-12 && s.ate_max < 1e-12, "{align:?}: {s:?}");
-        assert!(s.rpe_trans_rmse < 1e-12 && s.rpe_rot_rmse_deg < 1e-6, "{align:?}: {s:?}");
+        assert!(
+            s.rpe_trans_rmse < 1e-12 && s.rpe_rot_rmse_deg < 1e-6,
+            "{align:?}: {s:?}"
+        );
         assert!(s.final_trans_error < 1e-12);
     }
 }
@@ -245,7 +288,10 @@ fn pure_translation_offset() {
     let s = evaluate(&r, &e, &none).unwrap();
     assert!((s.ate_rmse - 3.0).abs() < 1e-12);
     assert!((s.ate_mean - 3.0).abs() < 1e-12 && (s.ate_max - 3.0).abs() < 1e-12);
-    assert!(s.rpe_trans_rmse < 1e-12, "RPE is invariant to a global offset");
+    assert!(
+        s.rpe_trans_rmse < 1e-12,
+        "RPE is invariant to a global offset"
+    );
     let s = evaluate(&r, &e, &EvalOptions::default()).unwrap();
     assert!(s.ate_rmse < 1e-12, "{s:?}");
 }
@@ -317,7 +363,10 @@ fn se2_alignment_is_planar() {
         ..EvalOptions::default()
     };
     let out = evaluate(&r, &e, &opts).unwrap();
-    assert!(out.ate_rmse < 1e-12 && out.final_rot_error_deg < 1e-9, "{out:?}");
+    assert!(
+        out.ate_rmse < 1e-12 && out.final_rot_error_deg < 1e-9,
+        "{out:?}"
+    );
     // A z offset is not removed by SE(2) alignment (but is by SE(3)).
     let lifted = transformed(
         &r,
@@ -413,7 +462,10 @@ fn final_pose_error_is_the_last_pair() {
     let d = metrics::final_pose_error(&r, &e).unwrap();
     let expected_t = (e.poses[last].translation() - r.poses[last].translation()).norm();
     assert!((d.translation - expected_t).abs() < 1e-12);
-    assert!((d.rotation_deg - 0.1_f64.to_degrees()).abs() < 1e-9, "{d:?}");
+    assert!(
+        (d.rotation_deg - 0.1_f64.to_degrees()).abs() < 1e-9,
+        "{d:?}"
+    );
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -455,7 +507,13 @@ fn nees_single_pose_is_the_quadratic_form() {
 fn nees_monte_carlo_consistent_and_overconfident() {
     let mut rng = SmallRng::seed_from_u64(7);
     let reference = helix(400, 0.1);
-    let a = Matrix6::from_fn(|i, j| if i >= j { 0.02 * (1.0 + (i + 2 * j) as f64 * 0.1) } else { 0.0 });
+    let a = Matrix6::from_fn(|i, j| {
+        if i >= j {
+            0.02 * (1.0 + (i + 2 * j) as f64 * 0.1)
+        } else {
+            0.0
+        }
+    });
     let cov = a * a.transpose() + Matrix6::identity() * 1e-4;
     let l = cov.cholesky().unwrap().l();
     let mut est = Trajectory::new();
@@ -489,7 +547,10 @@ fn nees_monte_carlo_consistent_and_overconfident() {
 fn nees_planar_on_embedded_se2() {
     let mut rng = SmallRng::seed_from_u64(11);
     let stamps: Vec<f64> = (0..2000).map(|k| k as f64 * 0.1).collect();
-    let truth: Vec<SE2> = stamps.iter().map(|&t| SE2::new(t, (0.3 * t).sin(), 0.2 * t)).collect();
+    let truth: Vec<SE2> = stamps
+        .iter()
+        .map(|&t| SE2::new(t, (0.3 * t).sin(), 0.2 * t))
+        .collect();
     let c2 = Matrix3::new(0.04, 0.01, 0.0, 0.01, 0.09, 0.002, 0.0, 0.002, 0.01);
     let l = c2.cholesky().unwrap().l();
     let xis: Vec<Vector3<f64>> = (0..truth.len())
@@ -508,7 +569,10 @@ fn nees_planar_on_embedded_se2() {
     let c2_inv = c2.try_inverse().unwrap();
     for (eps, xi) in n.per_pose.iter().zip(&xis) {
         let direct = (xi.transpose() * c2_inv * xi)[0];
-        assert!((eps - direct).abs() < 1e-9 * direct.max(1.0), "{eps} vs {direct}");
+        assert!(
+            (eps - direct).abs() < 1e-9 * direct.max(1.0),
+            "{eps} vs {direct}"
+        );
     }
     assert!(n.consistent, "mean {} not in {:?}", n.mean, n.bounds);
     // The full 6-dof NEES is undefined on the embedded (singular) covariance.

@@ -20,8 +20,11 @@ fn sample(n: usize) -> Trajectory {
         let s = k as f64;
         let q = UnitQuaternion::from_euler_angles(0.3 * s, -0.2 * s, 0.1 * s + 1.0 / 3.0);
         let p = Vector3::new(s / 7.0, -s * 1e-7, 1e5 + s / 3.0);
-        t.push(1_600_000_000.0 + 0.05 * s, SE3::from_parts(SO3::from_quaternion(q), p))
-            .unwrap();
+        t.push(
+            1_600_000_000.0 + 0.05 * s,
+            SE3::from_parts(SO3::from_quaternion(q), p),
+        )
+        .unwrap();
     }
     t
 }
@@ -72,31 +75,64 @@ fn parse_err(text: &str) -> TrajectoryError {
 fn tum_errors_name_line_and_field() {
     match parse_err("0 0 0 0 0 0 0 1\n\n1 0 0 0 0 0 1\n") {
         TrajectoryError::Parse {
-            file, line, column, field, ..
+            file,
+            line,
+            column,
+            field,
+            ..
         } => {
-            assert_eq!((file.as_str(), line, column, field.as_str()), ("bad.tum", 3, 0, "fields"));
+            assert_eq!(
+                (file.as_str(), line, column, field.as_str()),
+                ("bad.tum", 3, 0, "fields")
+            );
         }
         e => panic!("{e}"),
     }
     match parse_err("0 0 0 0 0 0 0 1\n1 0 0 zz 0 0 0 1\n") {
         TrajectoryError::Parse {
-            line, column, field, found, ..
+            line,
+            column,
+            field,
+            found,
+            ..
         } => {
-            assert_eq!((line, column, field.as_str(), found.as_str()), (2, 4, "z", "zz"));
+            assert_eq!(
+                (line, column, field.as_str(), found.as_str()),
+                (2, 4, "z", "zz")
+            );
         }
         e => panic!("{e}"),
     }
     // Infinite values are rejected like text.
-    assert!(matches!(parse_err("0 inf 0 0 0 0 0 1\n"), TrajectoryError::Parse { column: 2, .. }));
+    assert!(matches!(
+        parse_err("0 inf 0 0 0 0 0 1\n"),
+        TrajectoryError::Parse { column: 2, .. }
+    ));
     // NaN stamps.
-    assert!(matches!(parse_err("NaN 0 0 0 0 0 0 1\n"), TrajectoryError::Parse { column: 1, .. }));
+    assert!(matches!(
+        parse_err("NaN 0 0 0 0 0 0 1\n"),
+        TrajectoryError::Parse { column: 1, .. }
+    ));
     // Quaternion far from unit.
     let e = parse_err("0 0 0 0 0 0 0 1.01\n");
-    assert!(matches!(e, TrajectoryError::Parse { line: 1, column: 5, .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            TrajectoryError::Parse {
+                line: 1,
+                column: 5,
+                ..
+            }
+        ),
+        "{e}"
+    );
     assert!(e.to_string().contains("bad.tum:1"), "{e}");
     // Non-increasing stamps.
     let e = parse_err("0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n");
-    assert!(matches!(e, TrajectoryError::NonIncreasingStamp { index: 2, .. }), "{e}");
+    assert!(
+        matches!(e, TrajectoryError::NonIncreasingStamp { index: 2, .. }),
+        "{e}"
+    );
     assert!(e.to_string().contains("bad.tum:3"), "{e}");
     // Missing file.
     assert!(matches!(
@@ -113,14 +149,18 @@ fn push_rejects_bad_stamps_and_mixed_covariances() {
         t.push(1.0, SE3::identity()),
         Err(TrajectoryError::NonIncreasingStamp { .. })
     ));
-    assert!(matches!(t.push(f64::NAN, SE3::identity()), Err(TrajectoryError::NonFinite { .. })));
+    assert!(matches!(
+        t.push(f64::NAN, SE3::identity()),
+        Err(TrajectoryError::NonFinite { .. })
+    ));
     assert!(matches!(
         t.push_with_covariance(2.0, SE3::identity(), Matrix6::identity()),
         Err(TrajectoryError::LengthMismatch { .. })
     ));
     assert_eq!(t.len(), 1);
     let mut c = Trajectory::new();
-    c.push_with_covariance(0.0, SE3::identity(), Matrix6::identity()).unwrap();
+    c.push_with_covariance(0.0, SE3::identity(), Matrix6::identity())
+        .unwrap();
     assert!(c.push(1.0, SE3::identity()).is_err());
     c.validate().unwrap();
     c.stamps.push(5.0);
@@ -134,15 +174,21 @@ fn covariance_side_file_round_trip() {
     let base = sample(5);
     let mut t = Trajectory::new();
     for (k, (s, p)) in base.stamps.iter().zip(&base.poses).enumerate() {
-        let a = Matrix6::from_fn(|i, j| ((i * 7 + j * 3 + k) % 5) as f64 * 0.1 + if i == j { 1.0 } else { 0.0 });
-        t.push_with_covariance(*s, *p, a * a.transpose() / 3.0).unwrap();
+        let a = Matrix6::from_fn(|i, j| {
+            ((i * 7 + j * 3 + k) % 5) as f64 * 0.1 + if i == j { 1.0 } else { 0.0 }
+        });
+        t.push_with_covariance(*s, *p, a * a.transpose() / 3.0)
+            .unwrap();
     }
     t.write_tum(&path).unwrap();
     let cov_text = std::fs::read_to_string(dir.join("c.tum.cov")).unwrap();
     let first = cov_text.lines().find(|l| !l.starts_with('#')).unwrap();
     assert_eq!(first.split_whitespace().count(), 22);
     let back = Trajectory::read_tum_with_covariances(&path).unwrap();
-    assert_eq!(back.covariances.as_ref().unwrap(), t.covariances.as_ref().unwrap());
+    assert_eq!(
+        back.covariances.as_ref().unwrap(),
+        t.covariances.as_ref().unwrap()
+    );
     // Wrong count / stamp mismatch are errors.
     let mut short = Trajectory::read_tum(&path).unwrap();
     short.poses.pop();
@@ -156,7 +202,11 @@ fn covariance_side_file_round_trip() {
     let mut plain = Trajectory::read_tum(&path).unwrap();
     assert!(matches!(
         plain.read_covariances(dir.join("bad.cov")),
-        Err(TrajectoryError::Parse { line: 2, column: 1, .. })
+        Err(TrajectoryError::Parse {
+            line: 2,
+            column: 1,
+            ..
+        })
     ));
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -175,7 +225,14 @@ fn kitti_round_trip_with_index_and_times() {
     for (a, b) in t.stamps.iter().zip(&back.stamps) {
         assert!((a - b).abs() < 1e-6);
     }
-    let idx = Trajectory::read_kitti(&poses, &KittiStamps::Index { start: 0.0, period: 0.1 }).unwrap();
+    let idx = Trajectory::read_kitti(
+        &poses,
+        &KittiStamps::Index {
+            start: 0.0,
+            period: 0.1,
+        },
+    )
+    .unwrap();
     assert!((idx.stamps[3] - 0.3).abs() < 1e-15);
     // Six-digit KITTI-style rotations are accepted and projected onto SO(3).
     std::fs::write(
@@ -184,13 +241,26 @@ fn kitti_round_trip_with_index_and_times() {
          9.999978e-01 5.272628e-04 -2.066935e-03 -4.690294e-02 -5.296506e-04 9.999992e-01 -1.154865e-03 -2.839928e-02 2.066324e-03 1.155958e-03 9.999971e-01 8.586941e-01\n",
     )
     .unwrap();
-    let low = Trajectory::read_kitti(dir.join("low.txt"), &KittiStamps::Index { start: 0.0, period: 0.1 }).unwrap();
+    let low = Trajectory::read_kitti(
+        dir.join("low.txt"),
+        &KittiStamps::Index {
+            start: 0.0,
+            period: 0.1,
+        },
+    )
+    .unwrap();
     let r = low.poses[1].rotation().matrix();
     assert!((r.transpose() * r - Matrix3::identity()).abs().max() < 1e-14);
     // A non-rotation and a short times file are errors.
     std::fs::write(dir.join("bad.txt"), "2 0 0 0 0 1 0 0 0 0 1 0\n").unwrap();
     assert!(matches!(
-        Trajectory::read_kitti(dir.join("bad.txt"), &KittiStamps::Index { start: 0.0, period: 1.0 }),
+        Trajectory::read_kitti(
+            dir.join("bad.txt"),
+            &KittiStamps::Index {
+                start: 0.0,
+                period: 1.0
+            }
+        ),
         Err(TrajectoryError::Parse { line: 1, .. })
     ));
     std::fs::write(dir.join("t2.txt"), "0.0\n0.1\n").unwrap();

@@ -139,11 +139,7 @@ pub fn umeyama(
         s[d.imin()] = -1.0;
     }
     let rotation = u * Matrix3::from_diagonal(&s) * v_t;
-    let scale = if with_scale {
-        d.dot(&s) / sigma_x
-    } else {
-        1.0
-    };
+    let scale = if with_scale { d.dot(&s) / sigma_x } else { 1.0 };
     let translation = mean_y - rotation * mean_x * scale;
     Ok(Similarity {
         rotation,
@@ -200,11 +196,7 @@ pub fn umeyama_planar(
         s[d.imin()] = -1.0;
     }
     let r2 = u * Matrix2::from_diagonal(&s) * v_t;
-    let scale = if with_scale {
-        d.dot(&s) / sigma_x
-    } else {
-        1.0
-    };
+    let scale = if with_scale { d.dot(&s) / sigma_x } else { 1.0 };
     let t2 = mean_y - r2 * mean_x * scale;
     // Re-orthonormalise through the angle so the 3×3 rotation is exactly a rotation about z.
     let theta = r2[(1, 0)].atan2(r2[(0, 0)]);

@@ -103,7 +103,11 @@ pub fn id_pairs(poses: &[SE3], delta: Delta) -> Result<Vec<(usize, usize)>, Metr
 ///
 /// # Errors
 /// [`MetricsError::LengthMismatch`] / [`MetricsError::Empty`], and the errors of [`id_pairs`].
-pub fn rpe(reference: &Trajectory, estimate: &Trajectory, delta: Delta) -> Result<Rpe, MetricsError> {
+pub fn rpe(
+    reference: &Trajectory,
+    estimate: &Trajectory,
+    delta: Delta,
+) -> Result<Rpe, MetricsError> {
     check_pair(reference, estimate)?;
     let pairs = id_pairs(&estimate.poses, delta)?;
     let mut trans_errors = Vec::with_capacity(pairs.len());
