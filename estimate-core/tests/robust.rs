@@ -249,6 +249,12 @@ fn serde_form_parses_and_rejects_unknowns() {
     let back: Graph = toml::from_str(&toml::to_string(&g).unwrap()).unwrap();
     assert_eq!(back.robust, g.robust);
 
+    for kind in RobustKind::ALL {
+        let text = format!("robust = {{ kind = \"{}\", param = 2.0 }}", kind.name());
+        let g: Graph = toml::from_str(&text).unwrap();
+        assert_eq!(g.robust.kind, kind, "{text}");
+        assert_eq!(g.robust.build().unwrap().name(), kind.name());
+    }
     let e = toml::from_str::<Graph>(r#"robust = { kind = "hubber", param = 1.0 }"#).unwrap_err();
     assert!(e.to_string().contains("geman_mcclure"), "{e}");
     let e =
