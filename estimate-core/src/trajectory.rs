@@ -98,6 +98,19 @@ pub enum TrajectoryError {
 /// metrics through [`validate`](Self::validate), since the fields are public): `stamps.len() ==
 /// poses.len()`, stamps finite and strictly increasing, and `covariances`, when present, one per
 /// pose.
+///
+/// # Files
+/// - **TUM** ([`read_tum`](Self::read_tum), [`write_tum`](Self::write_tum)): one pose per line,
+///   `t x y z qx qy qz qw`, whitespace-separated; `#` comments and blank lines skipped;
+///   quaternions within 1e-3 of unit norm are normalised, others rejected. Written with `{:.9}`
+///   stamps and shortest round-trip values.
+/// - **Covariance side file** `<path>.cov` ([`read_covariances`](Self::read_covariances),
+///   [`write_covariances`](Self::write_covariances), written by `write_tum` when covariances are
+///   present): `#` header, then per pose `t c00 c01 c02 c03 c04 c05 c11 … c15 c22 … c55`, the stamp
+///   and the 21 upper-triangular entries (row by row) of the 6×6 covariance in the tangent
+///   `(ρx ρy ρz φx φy φz)` at the pose; lines in pose order, stamps equal to the poses' (1 µs).
+/// - **KITTI** ([`read_kitti`](Self::read_kitti), [`write_kitti`](Self::write_kitti)): 12 numbers
+///   per line, the 3×4 `[R | t]` row-major; stamps from [`KittiStamps`] (index or `times.txt`).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Trajectory {
     /// Stamps in seconds.
