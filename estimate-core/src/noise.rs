@@ -6,13 +6,7 @@
 //! `R` (`Rᵀ R = Σ⁻¹`). *Whitening* multiplies by `R`, so a residual `r ~ N(0, Σ)` becomes
 //! `R r ~ N(0, I)`, and the squared Mahalanobis distance is `rᵀ Σ⁻¹ r = ‖R r‖²`.
 //!
-//! | constructor | input |
-//! |---|---|
-//! | [`Gaussian::from_covariance`] | `Σ` (symmetric positive definite) |
-//! | [`Gaussian::from_information`] | `Ω = Σ⁻¹` (symmetric positive definite) |
-//! | [`Gaussian::from_sqrt_information`] | `R`, upper triangular with positive diagonal |
-//! | [`Diagonal::from_sigmas`], [`Diagonal::from_variances`], [`Diagonal::from_precisions`] | `σᵢ`, `σᵢ²`, `1/σᵢ²` |
-//! | [`Isotropic::from_sigma`] | `dim`, `σ` |
+//! The constructors are tabulated on [`NoiseModel`].
 //!
 //! [`NoiseConfig`] is the serde form sensors put in their config (`{ sigmas = [0.1, 0.1] }`).
 
@@ -33,6 +27,14 @@ pub(crate) const SYMMETRY_TOLERANCE: f64 = 1e-9;
 
 /// A zero-mean Gaussian noise model on a residual of fixed dimension, seen through its
 /// square-root information `R` (`Rᵀ R = Σ⁻¹`, upper triangular).
+///
+/// | constructor | input |
+/// |---|---|
+/// | [`Gaussian::from_covariance`] | `Σ` (symmetric positive definite) |
+/// | [`Gaussian::from_information`] | `Ω = Σ⁻¹` (symmetric positive definite) |
+/// | [`Gaussian::from_sqrt_information`] | `R`, upper triangular with positive diagonal |
+/// | [`Diagonal::from_sigmas`], [`Diagonal::from_variances`], [`Diagonal::from_precisions`] | `σᵢ`, `σᵢ²`, `1/σᵢ²` |
+/// | [`Isotropic::from_sigma`] | `dim`, `σ` |
 ///
 /// Object-safe: factors hold a `Box<dyn NoiseModel>`. The methods never panic; a vector or matrix
 /// whose length does not match [`dim`](Self::dim) is overwritten with NaN (and

@@ -2,27 +2,7 @@
 //! its implementations, with [`RobustConfig`] to pick one from the CLI (`huber:1.345`) or config
 //! (`{ kind = "huber", param = 1.345 }`).
 //!
-//! A kernel is written on `s = d² = ‖R r‖²`, the squared whitened residual norm. A factor's cost
-//! is `½ ρ(s)`, and its linearisation is scaled by `√w` with the IRLS weight `w = ρ'(s)`, so that
-//! the Gauss-Newton step of the scaled system is the IRLS step. Every kernel has `ρ(s) ≈ s` and
-//! `w ≈ 1` near `s = 0`, so inliers cost the same `½ d²` as without a kernel.
-//!
-//! | kernel | loss `ρ(s)` | weight `w(s) = ρ'(s)` |
-//! |---|---|---|
-//! | [`Huber`] `k` | `s` if `s ≤ k²`, else `2k√s − k²` | `1` if `s ≤ k²`, else `k/√s` |
-//! | [`Cauchy`] `c` | `c² ln(1 + s/c²)` | `1 / (1 + s/c²)` |
-//! | [`GemanMcClure`] `c` | `c² s / (c² + s)` | `c⁴ / (c² + s)²` |
-//! | [`Tukey`] `c` | `(c²/3)(1 − (1 − s/c²)³)` if `s ≤ c²`, else `c²/3` | `(1 − s/c²)²` if `s ≤ c²`, else `0` |
-//! | [`Welsch`] `c` | `c² (1 − exp(−s/c²))` | `exp(−s/c²)` |
-//! | [`Dcs`] `φ` | `s` if `s ≤ φ`, else `3φ − 4φ²/(φ + s)` | `1` if `s ≤ φ`, else `(2φ/(φ + s))²` |
-//!
-//! **Relation to GTSAM.** GTSAM's `noiseModel::mEstimator` writes `ρ_G(e)` and `w_G(e)` on the
-//! whitened *norm* `e = √s`, and a robust factor's error is `ρ_G(e)`. Ours are related by
-//! `ρ(e²) = 2 ρ_G(e)` and `w(e²) = w_G(e)`, so our factor cost `½ ρ(s)` is exactly GTSAM's robust
-//! factor error and the weights agree. For example Huber: `ρ_G(e) = e²/2` for `|e| ≤ k`, else
-//! `k|e| − k²/2`. The parameters `k`, `c` are GTSAM's. DCS (Agarwal et al. 2013, "Robust map
-//! optimization using dynamic covariance scaling", eq. 9: scaling `min(1, 2Φ/(Φ + χ²))`) takes its
-//! `φ` on the squared scale, as in the paper; its loss here is the integral of the weight.
+//! The table of kernels and their relation to GTSAM is on [`RobustKernel`].
 
 mod config;
 mod kernels;
@@ -30,8 +10,29 @@ mod kernels;
 pub use config::{RobustConfig, RobustKind};
 pub use kernels::{Cauchy, Dcs, GemanMcClure, Huber, Tukey, Welsch};
 
-/// A robust kernel on the squared whitened distance `s = d²` (see the [module docs](self) for the
-/// table of kernels and the relation to GTSAM).
+/// A robust kernel on the squared whitened distance `s = d²`.
+///
+/// A kernel is written on `s = d² = ‖R r‖²`, the squared whitened residual norm. A factor's cost
+/// is `½ ρ(s)`, and its linearisation is scaled by `√w` with the IRLS weight `w = ρ'(s)`, so that
+/// the Gauss-Newton step of the scaled system is the IRLS step. Every kernel has `ρ(s) ≈ s` and
+/// `w ≈ 1` near `s = 0`, so inliers cost the same `½ d²` as without a kernel.
+///
+/// | kernel | loss `ρ(s)` | weight `w(s) = ρ'(s)` |
+/// |---|---|---|
+/// | [`Huber`] `k` | `s` if `s ≤ k²`, else `2k√s − k²` | `1` if `s ≤ k²`, else `k/√s` |
+/// | [`Cauchy`] `c` | `c² ln(1 + s/c²)` | `1 / (1 + s/c²)` |
+/// | [`GemanMcClure`] `c` | `c² s / (c² + s)` | `c⁴ / (c² + s)²` |
+/// | [`Tukey`] `c` | `(c²/3)(1 − (1 − s/c²)³)` if `s ≤ c²`, else `c²/3` | `(1 − s/c²)²` if `s ≤ c²`, else `0` |
+/// | [`Welsch`] `c` | `c² (1 − exp(−s/c²))` | `exp(−s/c²)` |
+/// | [`Dcs`] `φ` | `s` if `s ≤ φ`, else `3φ − 4φ²/(φ + s)` | `1` if `s ≤ φ`, else `(2φ/(φ + s))²` |
+///
+/// **Relation to GTSAM.** GTSAM's `noiseModel::mEstimator` writes `ρ_G(e)` and `w_G(e)` on the
+/// whitened *norm* `e = √s`, and a robust factor's error is `ρ_G(e)`. Ours are related by
+/// `ρ(e²) = 2 ρ_G(e)` and `w(e²) = w_G(e)`, so our factor cost `½ ρ(s)` is exactly GTSAM's robust
+/// factor error and the weights agree. For example Huber: `ρ_G(e) = e²/2` for `|e| ≤ k`, else
+/// `k|e| − k²/2`. The parameters `k`, `c` are GTSAM's. DCS (Agarwal et al. 2013, "Robust map
+/// optimization using dynamic covariance scaling", eq. 9: scaling `min(1, 2Φ/(Φ + χ²))`) takes its
+/// `φ` on the squared scale, as in the paper; its loss here is the integral of the weight.
 ///
 /// Object-safe: factors hold an `Option<Box<dyn RobustKernel>>`.
 pub trait RobustKernel: core::fmt::Debug + Send + Sync {
