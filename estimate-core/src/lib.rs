@@ -19,6 +19,12 @@ mod values;
 pub mod metrics;
 pub mod output;
 mod trajectory;
+mod config;
+mod measurement;
+mod pipeline;
+mod plugin;
+mod stream;
+mod timeline;
 
 pub use belief::Belief;
 pub use factor::{Evaluation, Factor, FactorError, Linearization};
@@ -36,3 +42,29 @@ pub use values::{Values, ValuesError};
 pub use metrics::{Alignment, Delta, EvalOptions, EvalSummary, MetricsError, evaluate};
 pub use output::{OutputError, write_atomic};
 pub use trajectory::{KittiStamps, Trajectory, TrajectoryError};
+pub use config::{
+    ConfigError, ConfigFormat, Location, PipelineConfig, ReferenceConfig, ReferenceFormat,
+    load_config, parse_config, suggest,
+};
+pub use measurement::{Measurement, Origin, Payload};
+pub use pipeline::{Progress, RunError, RunOutcome, Runner, run, run_str};
+pub use plugin::{
+    BuildContext, Estimate, Estimator, EstimatorConfig, EstimatorError, MotionConfig,
+    MotionModel, Output, OutputConfig, WriteError, OutputReport, PluginDescriptor, PluginInfo,
+    RegistryError, RegistryProblem, Role, RunResult, RunStats, Sensor, SensorConfig,
+    SensorContext, SensorError, SensorOutput, Source, SourceConfig, SourceError, check_plugins,
+    check_registry, find, names, plugins,
+};
+pub use stream::{OrderPolicy, Stream, StreamConfig, StreamError};
+pub use timeline::{PastStamp, Timeline};
+
+/// Re-exported so plugin crates can write `use estimate_core::typetag;` and
+/// `#[typetag::serde(name = "...")]` without depending on typetag themselves.
+pub use typetag;
+
+/// Implementation details of [`submit_plugin!`]; not a stable API.
+#[doc(hidden)]
+pub mod __private {
+    pub use crate::plugin::example_value;
+    pub use inventory;
+}

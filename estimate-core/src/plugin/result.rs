@@ -1,0 +1,102 @@
+//! What flows out of the plugins: a sensor's [`SensorOutput`], an estimator's [`Estimate`], the
+//! whole run's [`RunResult`] and an output's [`OutputReport`].
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use estimate_manifold::DynManifold;
+use nalgebra::DMatrix;
+
+use crate::{Factor, Key, ReferenceConfig, Timeline, Values};
+
+/// What a sensor (or motion model) adds for one measurement: factors, and initial guesses for
+/// the variables it introduced.
+#[derive(Debug, Default)]
+pub struct SensorOutput {
+    /// New factors.
+    pub factors: Vec<Box<dyn Factor>>,
+    /// Initial guesses for new variables (an estimator keeps the first guess it gets for a key).
+    pub initial: Vec<(Key, Box<dyn DynManifold>)>,
+}
+
+impl SensorOutput {
+    /// Nothing to add.
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Whether there are neither factors nor initial guesses.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.factors.is_empty() && self.initial.is_empty()
+    }
+
+    /// Adds a factor (builder style).
+    #[must_use]
+    pub fn with_factor(mut self, factor: impl Factor + 'static) -> Self {
+        self.factors.push(Box::new(factor));
+        self
+    }
+
+    /// Adds an initial guess (builder style).
+    #[must_use]
+    pub fn with_initial(mut self, key: Key, value: Box<dyn DynManifold>) -> Self {
+        self.initial.push((key, value));
+        self
+    }
+
+    /// Appends another output.
+    pub fn extend(&mut self, other: SensorOutput) {
+        self.factors.extend(other.factors);
+        self.initial.extend(other.initial);
+    }
+}
+
+/// An estimator's final answer.
+#[derive(Debug, Clone, Default)]
+pub struct Estimate {
+    /// The estimated variables (states are `x*` keys, see the run's [`Timeline`]).
+    pub values: Values,
+    /// Marginal covariances in each variable's tangent space, where the backend provides them.
+    pub covariances: BTreeMap<Key, DMatrix<f64>>,
+    /// Backend metrics (iterations, final cost, ...), reported by `estimate run --json`.
+    pub metrics: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Counts of what a run consumed.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunStats {
+    /// Measurements read from the sources.
+    pub measurements: usize,
+    /// Measurements no sensor accepted.
+    pub unused: usize,
+    /// Factors added to the estimator.
+    pub factors: usize,
+    /// Measurements read per channel.
+    pub per_channel: BTreeMap<String, usize>,
+    /// Wall time of the run up to the outputs, in seconds.
+    pub seconds: f64,
+}
+
+/// Everything an [`Output`](crate::Output) may write.
+#[derive(Debug, Clone, Default)]
+pub struct RunResult {
+    /// The estimator's answer.
+    pub estimate: Estimate,
+    /// The states' stamps and keys, and the named variables.
+    pub timeline: Timeline,
+    /// The reference trajectory from the config, its path resolved against the config file.
+    pub reference: Option<ReferenceConfig>,
+    /// Counts and timing.
+    pub stats: RunStats,
+}
+
+/// What an output did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct OutputReport {
+    /// The file written, if any.
+    pub path: Option<PathBuf>,
+    /// Metrics it computed (e.g. `ate_rmse`).
+    pub metrics: serde_json::Map<String, serde_json::Value>,
+}
