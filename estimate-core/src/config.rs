@@ -205,7 +205,10 @@ impl PipelineConfig {
             if let Some(j) = self.sensors[..i].iter().position(|o| o.id() == s.id()) {
                 return Err(ctx.invalid(
                     &format!("sensors[{i}].id"),
-                    format!("a unique sensor id (\"{}\" is also sensors[{j}].id)", s.id()),
+                    format!(
+                        "a unique sensor id (\"{}\" is also sensors[{j}].id)",
+                        s.id()
+                    ),
                 ));
             }
         }

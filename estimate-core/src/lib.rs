@@ -9,26 +9,42 @@
 //! this crate, and the runner finds them only through the registry.
 
 mod belief;
-mod factor;
-mod noise;
-mod residual;
-mod robust;
-pub mod testing;
-mod key;
-mod values;
-pub mod metrics;
-pub mod output;
-mod trajectory;
 mod config;
+mod factor;
+mod key;
 mod measurement;
+pub mod metrics;
+mod noise;
+pub mod output;
 mod pipeline;
 mod plugin;
+mod residual;
+mod robust;
 mod stream;
+pub mod testing;
 mod timeline;
+mod trajectory;
+mod values;
 
 pub use belief::Belief;
+pub use config::{
+    ConfigError, ConfigFormat, Location, PipelineConfig, ReferenceConfig, ReferenceFormat,
+    load_config, parse_config, suggest,
+};
 pub use factor::{Evaluation, Factor, FactorError, Linearization};
+pub use key::Key;
+pub use measurement::{Measurement, Origin, Payload};
+pub use metrics::{Alignment, Delta, EvalOptions, EvalSummary, MetricsError, evaluate};
 pub use noise::{Diagonal, Gaussian, Isotropic, NoiseConfig, NoiseError, NoiseModel};
+pub use output::{OutputError, write_atomic};
+pub use pipeline::{Progress, RunError, RunOutcome, Runner, run, run_str};
+pub use plugin::{
+    BuildContext, Estimate, Estimator, EstimatorConfig, EstimatorError, MotionConfig, MotionModel,
+    Output, OutputConfig, OutputReport, PluginDescriptor, PluginInfo, RegistryError,
+    RegistryProblem, Role, RunResult, RunStats, Sensor, SensorConfig, SensorContext, SensorError,
+    SensorOutput, Source, SourceConfig, SourceError, WriteError, check_plugins, check_registry,
+    find, names, plugins,
+};
 pub use residual::{
     BetweenResidual, BinaryFactor, FactorBuildError, PriorResidual, Residual1, Residual2,
     UnaryFactor,
@@ -37,26 +53,10 @@ pub use robust::{
     Cauchy, Dcs, GemanMcClure, Huber, RobustConfig, RobustError, RobustKernel, RobustKind, Tukey,
     Welsch,
 };
-pub use key::Key;
-pub use values::{Values, ValuesError};
-pub use metrics::{Alignment, Delta, EvalOptions, EvalSummary, MetricsError, evaluate};
-pub use output::{OutputError, write_atomic};
-pub use trajectory::{KittiStamps, Trajectory, TrajectoryError};
-pub use config::{
-    ConfigError, ConfigFormat, Location, PipelineConfig, ReferenceConfig, ReferenceFormat,
-    load_config, parse_config, suggest,
-};
-pub use measurement::{Measurement, Origin, Payload};
-pub use pipeline::{Progress, RunError, RunOutcome, Runner, run, run_str};
-pub use plugin::{
-    BuildContext, Estimate, Estimator, EstimatorConfig, EstimatorError, MotionConfig,
-    MotionModel, Output, OutputConfig, WriteError, OutputReport, PluginDescriptor, PluginInfo,
-    RegistryError, RegistryProblem, Role, RunResult, RunStats, Sensor, SensorConfig,
-    SensorContext, SensorError, SensorOutput, Source, SourceConfig, SourceError, check_plugins,
-    check_registry, find, names, plugins,
-};
 pub use stream::{OrderPolicy, Stream, StreamConfig, StreamError};
 pub use timeline::{PastStamp, Timeline};
+pub use trajectory::{KittiStamps, Trajectory, TrajectoryError};
+pub use values::{Values, ValuesError};
 
 /// Re-exported so plugin crates can write `use estimate_core::typetag;` and
 /// `#[typetag::serde(name = "...")]` without depending on typetag themselves.

@@ -8,8 +8,8 @@ use std::time::Instant;
 
 use crate::{
     BuildContext, ConfigError, ConfigFormat, Estimator, EstimatorError, Measurement, MotionModel,
-    Origin, Output, WriteError, OutputReport, PipelineConfig, RunResult, RunStats, Sensor,
-    SensorContext, SensorError, SensorOutput, Source, Stream, StreamError, Timeline,
+    Origin, Output, OutputReport, PipelineConfig, RunResult, RunStats, Sensor, SensorContext,
+    SensorError, SensorOutput, Source, Stream, StreamError, Timeline, WriteError,
 };
 
 /// Why a run failed, and which exit code the command-line tool gives it
@@ -381,13 +381,14 @@ fn step(
                 continue;
             };
             let ctx = SensorContext::new(timeline, estimator.current());
-            let out = motion
-                .factors(prev, (stamp, key), &ctx)
-                .map_err(|error| RunError::Motion {
-                    from: prev.0,
-                    to: stamp,
-                    error: Box::new(error),
-                })?;
+            let out =
+                motion
+                    .factors(prev, (stamp, key), &ctx)
+                    .map_err(|error| RunError::Motion {
+                        from: prev.0,
+                        to: stamp,
+                        error: Box::new(error),
+                    })?;
             predicted.extend(out);
         }
         if !predicted.is_empty() {

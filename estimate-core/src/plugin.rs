@@ -49,8 +49,11 @@
 //! submit_plugin!(sensor, Counter, "Counts measurements (documentation example)",
 //!     example = Counter { id: "count".into(), channel: "imu".into() });
 //!
-//! let info = estimate_core::find(estimate_core::Role::Sensor, "doc_counter").expect("registered");
-//! assert_eq!(info.example["type"], "doc_counter");
+//! fn main() {
+//!     let info = estimate_core::find(estimate_core::Role::Sensor, "doc_counter")
+//!         .expect("registered");
+//!     assert_eq!(info.example["type"], "doc_counter");
+//! }
 //! ```
 //!
 //! A crate that nobody references may not be linked, and then its registrations do not exist:
@@ -66,10 +69,9 @@ mod traits;
 
 pub use context::{BuildContext, SensorContext};
 pub use descriptor::{PluginDescriptor, Role};
-pub use error::{EstimatorError, WriteError, SensorError, SourceError};
+pub use error::{EstimatorError, SensorError, SourceError, WriteError};
 pub use registry::{
-    check_plugins, check_registry, find, names, plugins, PluginInfo, RegistryError,
-    RegistryProblem,
+    PluginInfo, RegistryError, RegistryProblem, check_plugins, check_registry, find, names, plugins,
 };
 pub use result::{Estimate, OutputReport, RunResult, RunStats, SensorOutput};
 pub use traits::{

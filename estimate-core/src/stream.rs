@@ -54,13 +54,20 @@ impl<'de> Deserialize<'de> for OrderPolicy {
                     _ => Err(E::unknown_variant(v, &["strict", "reorder_window"])),
                 }
             }
-            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<OrderPolicy, A::Error> {
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut map: A,
+            ) -> Result<OrderPolicy, A::Error> {
                 use serde::de::Error;
                 let mut window = None;
                 while let Some(key) = map.next_key::<String>()? {
                     match key.as_str() {
-                        "reorder_window" if window.is_none() => window = Some(map.next_value::<f64>()?),
-                        "reorder_window" => return Err(A::Error::duplicate_field("reorder_window")),
+                        "reorder_window" if window.is_none() => {
+                            window = Some(map.next_value::<f64>()?)
+                        }
+                        "reorder_window" => {
+                            return Err(A::Error::duplicate_field("reorder_window"));
+                        }
                         _ => return Err(A::Error::unknown_field(&key, &["reorder_window"])),
                     }
                 }
@@ -321,7 +328,11 @@ impl core::fmt::Debug for Stream {
         f.debug_struct("Stream")
             .field(
                 "sources",
-                &self.lanes.iter().map(|l| l.source.name()).collect::<Vec<_>>(),
+                &self
+                    .lanes
+                    .iter()
+                    .map(|l| l.source.name())
+                    .collect::<Vec<_>>(),
             )
             .field("policy", &self.policy)
             .finish_non_exhaustive()

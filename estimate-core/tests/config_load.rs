@@ -112,7 +112,12 @@ fn serialize_then_parse_back_in_every_format() {
     // The serialised plugin tables keep `type` first.
     let toml = config.to_text(ConfigFormat::Toml).unwrap();
     let after_header = toml.split("[estimator]").nth(1).unwrap();
-    assert!(after_header.trim_start().starts_with("type = \"test_mean\""), "{toml}");
+    assert!(
+        after_header
+            .trim_start()
+            .starts_with("type = \"test_mean\""),
+        "{toml}"
+    );
 }
 
 #[test]
@@ -133,7 +138,10 @@ type = "test_mean"
     let c = parse(text, ConfigFormat::Toml);
     assert!(c.source.is_none());
     assert_eq!(c.sources.len(), 2);
-    assert_eq!(c.all_sources().map(|(s, _)| s).collect::<Vec<_>>(), ["sources[0]", "sources[1]"]);
+    assert_eq!(
+        c.all_sources().map(|(s, _)| s).collect::<Vec<_>>(),
+        ["sources[0]", "sources[1]"]
+    );
     assert_eq!(c.stream.order, OrderPolicy::Strict);
 }
 
@@ -151,24 +159,43 @@ fn toml_err(text: &str) -> ConfigError {
 
 /// ConfigError is not Clone (it holds io::Error); rebuild a comparable one for RunError.
 fn err_clone(e: &ConfigError) -> ConfigError {
-    ConfigError::Invalid { file: "x".into(), field: "y".into(), expected: e.to_string() }
+    ConfigError::Invalid {
+        file: "x".into(),
+        field: "y".into(),
+        expected: e.to_string(),
+    }
 }
 
-const HEAD: &str = "[source]\ntype = \"test_memory\"\nreadings = []\n\n[estimator]\ntype = \"test_mean\"\n\n";
+const HEAD: &str =
+    "[source]\ntype = \"test_memory\"\nreadings = []\n\n[estimator]\ntype = \"test_mean\"\n\n";
 
 #[test]
 fn toml_syntax_error_has_position() {
-    let err = toml_err(&format!("{HEAD}[[sensors]]\ntype = \"test_position\"\nid = \"pos\nsigma = 0.1\n"));
+    let err = toml_err(&format!(
+        "{HEAD}[[sensors]]\ntype = \"test_position\"\nid = \"pos\nsigma = 0.1\n"
+    ));
     let msg = err.to_string();
     assert!(matches!(err, ConfigError::Syntax { .. }), "{msg}");
-    assert!(msg.starts_with("pipeline.toml:10:10: syntax error"), "{msg}");
+    assert!(
+        msg.starts_with("pipeline.toml:10:10: syntax error"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn unknown_type_suggests_the_closest_name() {
-    let err = toml_err(&format!("{HEAD}[[sensors]]\ntype = \"test_positon\"\nid = \"pos\"\nsigma = 0.1\n"));
+    let err = toml_err(&format!(
+        "{HEAD}[[sensors]]\ntype = \"test_positon\"\nid = \"pos\"\nsigma = 0.1\n"
+    ));
     let msg = err.to_string();
-    let ConfigError::UnknownType { at, found, known, suggestion, .. } = &err else {
+    let ConfigError::UnknownType {
+        at,
+        found,
+        known,
+        suggestion,
+        ..
+    } = &err
+    else {
         panic!("{msg}")
     };
     assert_eq!(found, "test_positon");
@@ -196,13 +223,28 @@ fn unknown_type_far_from_everything_lists_the_known_names() {
 
 #[test]
 fn unknown_key_in_a_plugin_names_key_and_position() {
-    let err = toml_err(&format!("{HEAD}[[sensors]]\ntype = \"test_position\"\nid = \"pos\"\nsigmaa = 0.1\n"));
+    let err = toml_err(&format!(
+        "{HEAD}[[sensors]]\ntype = \"test_position\"\nid = \"pos\"\nsigmaa = 0.1\n"
+    ));
     let msg = err.to_string();
-    let ConfigError::UnknownKey { at, key, suggestion, .. } = &err else { panic!("{msg}") };
+    let ConfigError::UnknownKey {
+        at,
+        key,
+        suggestion,
+        ..
+    } = &err
+    else {
+        panic!("{msg}")
+    };
     assert_eq!(key, "sigmaa");
     assert_eq!(suggestion.as_deref(), Some("sigma"));
     assert_eq!(at.path, "sensors[0].sigmaa");
-    assert!(msg.starts_with("pipeline.toml:11:1: sensors[0].sigmaa: unknown key \"sigmaa\"; did you mean \"sigma\"?"), "{msg}");
+    assert!(
+        msg.starts_with(
+            "pipeline.toml:11:1: sensors[0].sigmaa: unknown key \"sigmaa\"; did you mean \"sigma\"?"
+        ),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -210,22 +252,37 @@ fn unknown_top_level_key() {
     let err = toml_err(&format!("{HEAD}[[sensor]]\ntype = \"test_position\"\n"));
     let msg = err.to_string();
     assert!(matches!(err, ConfigError::UnknownKey { .. }), "{msg}");
-    assert!(msg.starts_with("pipeline.toml:8:3: sensor: unknown key \"sensor\"; did you mean \"sensors\"?"), "{msg}");
+    assert!(
+        msg.starts_with(
+            "pipeline.toml:8:3: sensor: unknown key \"sensor\"; did you mean \"sensors\"?"
+        ),
+        "{msg}"
+    );
 }
 
 #[test]
 fn wrong_value_type_names_field_and_position() {
-    let err = toml_err(&format!("{HEAD}[[sensors]]\ntype = \"test_position\"\nid = \"pos\"\nsigma = \"small\"\n"));
+    let err = toml_err(&format!(
+        "{HEAD}[[sensors]]\ntype = \"test_position\"\nid = \"pos\"\nsigma = \"small\"\n"
+    ));
     let msg = err.to_string();
     assert!(matches!(err, ConfigError::Schema { .. }), "{msg}");
-    assert!(msg.starts_with("pipeline.toml:11:9: sensors[0].sigma: invalid type: string \"small\", expected f64"), "{msg}");
+    assert!(
+        msg.starts_with(
+            "pipeline.toml:11:9: sensors[0].sigma: invalid type: string \"small\", expected f64"
+        ),
+        "{msg}"
+    );
 }
 
 #[test]
 fn wrong_value_type_in_a_builtin_section() {
     let err = toml_err(&format!("{HEAD}[stream]\norder = \"sorted\"\n"));
     let msg = err.to_string();
-    assert!(msg.starts_with("pipeline.toml:9:9: stream.order: unknown variant `sorted`"), "{msg}");
+    assert!(
+        msg.starts_with("pipeline.toml:9:9: stream.order: unknown variant `sorted`"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -233,14 +290,20 @@ fn missing_estimator_and_missing_source() {
     let msg = toml_err("[source]\ntype = \"test_memory\"\nreadings = []\n").to_string();
     assert!(msg.contains("missing field `estimator`"), "{msg}");
     let msg = toml_err("[estimator]\ntype = \"test_mean\"\n").to_string();
-    assert!(msg.contains("pipeline.toml: source: expected a [source] table"), "{msg}");
+    assert!(
+        msg.contains("pipeline.toml: source: expected a [source] table"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn duplicate_sensor_ids_are_refused() {
     let s = "[[sensors]]\ntype = \"test_position\"\nid = \"pos\"\nsigma = 0.1\n";
     let msg = toml_err(&format!("{HEAD}{s}{s}")).to_string();
-    assert!(msg.contains("sensors[1].id: expected a unique sensor id"), "{msg}");
+    assert!(
+        msg.contains("sensors[1].id: expected a unique sensor id"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -249,25 +312,40 @@ fn yaml_and_json_errors_have_positions() {
     let err = PipelineConfig::from_str(yaml, ConfigFormat::Yaml, "p.yaml").unwrap_err();
     let msg = err.to_string();
     assert_eq!(err.exit_code(), 2);
-    assert!(msg.starts_with("p.yaml:9:12: sensors[0].sigma: invalid type"), "{msg}");
+    assert!(
+        msg.starts_with("p.yaml:9:12: sensors[0].sigma: invalid type"),
+        "{msg}"
+    );
 
     let json = "{\"source\": {\"type\": \"test_memory\", \"readings\": []},\n \"estimator\": {\"type\": \"test_meen\"}}";
     let err = PipelineConfig::from_str(json, ConfigFormat::Json, "p.json").unwrap_err();
     let msg = err.to_string();
     assert!(msg.starts_with("p.json:2:"), "{msg}");
-    assert!(msg.contains("estimator.type: unknown estimator type \"test_meen\"; did you mean \"test_mean\"?"), "{msg}");
+    assert!(
+        msg.contains(
+            "estimator.type: unknown estimator type \"test_meen\"; did you mean \"test_mean\"?"
+        ),
+        "{msg}"
+    );
 }
 
 #[test]
 fn builder_errors_name_the_field() {
     let text = format!("{HEAD}[[sensors]]\ntype = \"test_position\"\nid = \"pos\"\nsigma = -1.0\n");
-    let err = Runner::from_str(&text, ConfigFormat::Toml, estimate_core::BuildContext::in_dir(".", "pipeline.toml"))
-        .unwrap()
-        .run()
-        .unwrap_err();
+    let err = Runner::from_str(
+        &text,
+        ConfigFormat::Toml,
+        estimate_core::BuildContext::in_dir(".", "pipeline.toml"),
+    )
+    .unwrap()
+    .run()
+    .unwrap_err();
     assert_eq!(err.exit_code(), 2);
     let msg = err.to_string();
-    assert_eq!(msg, "pipeline.toml: sensors[0].sigma: expected a positive standard deviation, not -1");
+    assert_eq!(
+        msg,
+        "pipeline.toml: sensors[0].sigma: expected a positive standard deviation, not -1"
+    );
 }
 
 #[test]
@@ -275,16 +353,28 @@ fn missing_file_and_unknown_extension() {
     let err = PipelineConfig::load("no/such/pipeline.toml").unwrap_err();
     assert!(matches!(err, ConfigError::Io { .. }));
     assert_eq!(err.exit_code(), 2);
-    assert!(err.to_string().starts_with("no/such/pipeline.toml: cannot read config"), "{err}");
+    assert!(
+        err.to_string()
+            .starts_with("no/such/pipeline.toml: cannot read config"),
+        "{err}"
+    );
     let err = PipelineConfig::load("pipeline.ini").unwrap_err();
-    assert!(err.to_string().contains("unknown config format \"ini\""), "{err}");
+    assert!(
+        err.to_string().contains("unknown config format \"ini\""),
+        "{err}"
+    );
 }
 
 #[test]
 fn load_reads_files_by_extension() {
     let dir = std::env::temp_dir().join(format!("estimate-config-load-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    for (name, text) in [("p.toml", TOML), ("p.yaml", YAML), ("p.yml", YAML), ("p.json", JSON)] {
+    for (name, text) in [
+        ("p.toml", TOML),
+        ("p.yaml", YAML),
+        ("p.yml", YAML),
+        ("p.json", JSON),
+    ] {
         let path = dir.join(name);
         std::fs::write(&path, text).unwrap();
         let c = PipelineConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));

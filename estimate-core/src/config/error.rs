@@ -144,9 +144,9 @@ impl ConfigError {
     #[must_use]
     pub fn key_path(&self) -> Option<&str> {
         match self {
-            Self::Schema { at, .. } | Self::UnknownType { at, .. } | Self::UnknownKey { at, .. } => {
-                Some(&at.path)
-            }
+            Self::Schema { at, .. }
+            | Self::UnknownType { at, .. }
+            | Self::UnknownKey { at, .. } => Some(&at.path),
             Self::Invalid { field, .. } => Some(field),
             _ => None,
         }

@@ -87,9 +87,7 @@ pub(crate) fn toml_span(
                     .find(|(name, _)| name.get_ref().as_ref() == k.as_str())
                     .map(|(name, v)| (name.span(), v))
             }),
-            Segment::Index(idx) => array
-                .and_then(|a| a.get(*idx))
-                .map(|v| (v.span(), v)),
+            Segment::Index(idx) => array.and_then(|a| a.get(*idx)).map(|v| (v.span(), v)),
         };
         let Some((kspan, value)) = found else {
             return best;

@@ -124,7 +124,8 @@ fn parse_yaml<T: DeserializeOwned>(text: &str, origin: &str) -> Result<T, Config
         let full = inner.to_string();
         // An error re-raised through typetag keeps the original " at line L column C" in its
         // message while its own location points at the enclosing map: prefer the message's.
-        let pos = trailing_position(&full).or_else(|| inner.location().map(|l| (l.line(), l.column())));
+        let pos =
+            trailing_position(&full).or_else(|| inner.location().map(|l| (l.line(), l.column())));
         let message = strip_key_prefixes(&strip_yaml_position(&full));
         if segs.is_empty() && is_yaml_syntax(&message) {
             return ConfigError::Syntax {
@@ -267,10 +268,7 @@ fn classify(
             segs.truncate(type_at);
             segs.push(Segment::Key("type".into()));
             let found = backticked(rest).into_iter().next().unwrap_or_default();
-            let known: Vec<String> = crate::names(role)
-                .into_iter()
-                .map(str::to_owned)
-                .collect();
+            let known: Vec<String> = crate::names(role).into_iter().map(str::to_owned).collect();
             let suggestion = suggest(&found, known.iter().map(String::as_str));
             return ConfigError::UnknownType {
                 at: position(&segs, false),

@@ -6,7 +6,7 @@
 use core::fmt::Debug;
 
 use super::context::{BuildContext, SensorContext};
-use super::error::{EstimatorError, WriteError, SensorError, SourceError};
+use super::error::{EstimatorError, SensorError, SourceError, WriteError};
 use super::result::{Estimate, OutputReport, RunResult, SensorOutput};
 use crate::{ConfigError, Key, Measurement, Timeline, Values};
 

@@ -124,8 +124,15 @@ impl Source for LinesReader {
     }
 }
 
-submit_plugin!(source, LinesSource, "1-D position readings, `stamp,value` per line (test)",
-    example = LinesSource { path: "data/positions.txt".into(), channel: "position".into() });
+submit_plugin!(
+    source,
+    LinesSource,
+    "1-D position readings, `stamp,value` per line (test)",
+    example = LinesSource {
+        path: "data/positions.txt".into(),
+        channel: "position".into()
+    }
+);
 
 /// Readings given inline: `readings = [[t, value], ...]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -169,8 +176,15 @@ impl Source for MemoryReader {
     }
 }
 
-submit_plugin!(source, MemorySource, "1-D position readings given inline (test)",
-    example = MemorySource { channel: "position".into(), readings: vec![(0.0, 1.0), (1.0, 1.5)] });
+submit_plugin!(
+    source,
+    MemorySource,
+    "1-D position readings given inline (test)",
+    example = MemorySource {
+        channel: "position".into(),
+        readings: vec![(0.0, 1.0), (1.0, 1.5)]
+    }
+);
 
 // ------------------------------------------------------------------------------------------
 // Sensor: a prior factor on the state at each reading's stamp
@@ -186,8 +200,13 @@ pub struct PositionPrior {
 
 impl PositionPrior {
     pub fn new(key: Key, measured: f64, sigma: f64) -> Result<Self, SensorError> {
-        let noise = Isotropic::from_sigma(1, sigma).map_err(|e| SensorError::Failed(e.to_string()))?;
-        Ok(Self { keys: [key], measured, noise })
+        let noise =
+            Isotropic::from_sigma(1, sigma).map_err(|e| SensorError::Failed(e.to_string()))?;
+        Ok(Self {
+            keys: [key],
+            measured,
+            noise,
+        })
     }
 }
 
@@ -208,7 +227,11 @@ impl Factor for PositionPrior {
         let x: &Pos1 = values.get(self.keys[0])?;
         Ok(Evaluation {
             residual: DVector::from_element(1, x.0 - self.measured),
-            jacobians: if jacobians { vec![DMatrix::identity(1, 1)] } else { Vec::new() },
+            jacobians: if jacobians {
+                vec![DMatrix::identity(1, 1)]
+            } else {
+                Vec::new()
+            },
         })
     }
 }
@@ -230,7 +253,10 @@ impl SensorConfig for PositionSensor {
     }
     fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Sensor>, ConfigError> {
         if !(self.sigma.is_finite() && self.sigma > 0.0) {
-            return Err(ctx.invalid("sigma", format!("a positive standard deviation, not {}", self.sigma)));
+            return Err(ctx.invalid(
+                "sigma",
+                format!("a positive standard deviation, not {}", self.sigma),
+            ));
         }
         Ok(Box::new(self.clone()))
     }
@@ -246,7 +272,11 @@ impl Sensor for PositionSensor {
     fn accepts(&self, m: &Measurement) -> bool {
         m.channel == self.channel && m.payload.is::<PositionReading>()
     }
-    fn process(&mut self, m: &Measurement, ctx: &mut SensorContext<'_>) -> Result<SensorOutput, SensorError> {
+    fn process(
+        &mut self,
+        m: &Measurement,
+        ctx: &mut SensorContext<'_>,
+    ) -> Result<SensorOutput, SensorError> {
         let Some(&PositionReading(z)) = m.payload_as::<PositionReading>() else {
             return Err(SensorError::data(&m.origin, "not a position reading"));
         };
@@ -262,8 +292,16 @@ impl Sensor for PositionSensor {
     }
 }
 
-submit_plugin!(sensor, PositionSensor, "Prior factor on the state from a 1-D position reading (test)",
-    example = PositionSensor { id: "pos".into(), channel: "position".into(), sigma: 0.1 });
+submit_plugin!(
+    sensor,
+    PositionSensor,
+    "Prior factor on the state from a 1-D position reading (test)",
+    example = PositionSensor {
+        id: "pos".into(),
+        channel: "position".into(),
+        sigma: 0.1
+    }
+);
 
 // ------------------------------------------------------------------------------------------
 // Motion model: counts its calls (constant position, no factors)
@@ -287,7 +325,12 @@ impl MotionConfig for HoldMotion {
 }
 
 impl MotionModel for Hold {
-    fn factors(&mut self, from: (f64, Key), to: (f64, Key), ctx: &SensorContext<'_>) -> Result<SensorOutput, SensorError> {
+    fn factors(
+        &mut self,
+        from: (f64, Key),
+        to: (f64, Key),
+        ctx: &SensorContext<'_>,
+    ) -> Result<SensorOutput, SensorError> {
         let mut out = SensorOutput::new();
         if let Ok(x) = ctx.current().get::<Pos1, 1>(from.1) {
             out = out.with_initial(to.1, Box::new(Erased(*x)));
@@ -296,8 +339,12 @@ impl MotionModel for Hold {
     }
 }
 
-submit_plugin!(motion, HoldMotion, "Constant position: the previous state as the initial guess (test)",
-    example = HoldMotion {});
+submit_plugin!(
+    motion,
+    HoldMotion,
+    "Constant position: the previous state as the initial guess (test)",
+    example = HoldMotion {}
+);
 
 // ------------------------------------------------------------------------------------------
 // Estimator: the information-weighted mean of each state's unary factors
@@ -323,7 +370,10 @@ pub struct Mean {
 #[typetag::serde(name = "test_mean")]
 impl EstimatorConfig for MeanEstimator {
     fn build(&self, _ctx: &BuildContext) -> Result<Box<dyn Estimator>, ConfigError> {
-        Ok(Box::new(Mean { fail: self.fail, ..Mean::default() }))
+        Ok(Box::new(Mean {
+            fail: self.fail,
+            ..Mean::default()
+        }))
     }
     fn clone_box(&self) -> Box<dyn EstimatorConfig> {
         Box::new(self.clone())
@@ -342,7 +392,10 @@ impl Estimator for Mean {
         }
         for f in output.factors {
             let [key] = f.keys() else {
-                return Err(EstimatorError::InvalidProblem(format!("{} is not unary", f.name())));
+                return Err(EstimatorError::InvalidProblem(format!(
+                    "{} is not unary",
+                    f.name()
+                )));
             };
             // The residual at x = 0 is −z; the noise gives the weight.
             let mut zero = Values::new();
@@ -364,17 +417,28 @@ impl Estimator for Mean {
     }
     fn finish(&mut self, timeline: &Timeline) -> Result<Estimate, EstimatorError> {
         if self.fail {
-            return Err(EstimatorError::NotConverged { reason: "asked to fail".into() });
+            return Err(EstimatorError::NotConverged {
+                reason: "asked to fail".into(),
+            });
         }
-        let mut estimate = Estimate { values: self.values.clone(), ..Estimate::default() };
+        let mut estimate = Estimate {
+            values: self.values.clone(),
+            ..Estimate::default()
+        };
         estimate.metrics.insert("factors".into(), self.added.into());
-        estimate.metrics.insert("states".into(), timeline.len().into());
+        estimate
+            .metrics
+            .insert("states".into(), timeline.len().into());
         Ok(estimate)
     }
 }
 
-submit_plugin!(estimator, MeanEstimator, "Information-weighted mean of unary 1-D factors (test)",
-    example = MeanEstimator { fail: false });
+submit_plugin!(
+    estimator,
+    MeanEstimator,
+    "Information-weighted mean of unary 1-D factors (test)",
+    example = MeanEstimator { fail: false }
+);
 
 // ------------------------------------------------------------------------------------------
 // Output: `stamp value` per state
@@ -393,7 +457,9 @@ struct TextWriter {
 #[typetag::serde(name = "test_text")]
 impl OutputConfig for TextOutput {
     fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Output>, ConfigError> {
-        Ok(Box::new(TextWriter { path: ctx.resolve(&self.path) }))
+        Ok(Box::new(TextWriter {
+            path: ctx.resolve(&self.path),
+        }))
     }
     fn clone_box(&self) -> Box<dyn OutputConfig> {
         Box::new(self.clone())
@@ -417,11 +483,20 @@ impl Output for TextWriter {
             }
             Ok(())
         })?;
-        let mut report = OutputReport { path: Some(self.path.clone()), ..OutputReport::default() };
+        let mut report = OutputReport {
+            path: Some(self.path.clone()),
+            ..OutputReport::default()
+        };
         report.metrics.insert("rows".into(), rows.len().into());
         Ok(report)
     }
 }
 
-submit_plugin!(output, TextOutput, "`stamp value` per state (test)",
-    example = TextOutput { path: "out/estimate.txt".into() });
+submit_plugin!(
+    output,
+    TextOutput,
+    "`stamp value` per state (test)",
+    example = TextOutput {
+        path: "out/estimate.txt".into()
+    }
+);
