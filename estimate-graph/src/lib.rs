@@ -1,9 +1,34 @@
-//! Batch and sliding-window backends for `estimate`: factor graphs over manifold-valued
-//! variables, Gauss-Newton and Levenberg-Marquardt on the manifold with sparse Cholesky (faer),
+//! Batch pose-graph optimisation for `estimate`: factor graphs over manifold-valued variables,
+//! Gauss-Newton and Levenberg-Marquardt on the manifold with sparse Cholesky (faer), and
 //! g2o/TORO files.
 //!
 //! It consumes the factors of `estimate-core` and the groups of `estimate-manifold`; online
 //! filters live in `estimate-fusion`, sensor models in `estimate-sensors`.
+//!
+//! ```no_run
+//! use estimate_graph::{FactorGraph, Initialization, LmParams, io, levenberg_marquardt};
+//! let file = io::read("data/g2o/intel.g2o")?;
+//! let mut graph = FactorGraph::from_file(&file, Initialization::Auto)?;
+//! let report = levenberg_marquardt(&mut graph, &LmParams::default())?;
+//! println!("{} -> {} in {} iterations", report.initial_cost, report.final_cost, report.iterations);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! Conventions (DESIGN.md): right perturbations `X ⊕ ξ = X · Exp(ξ)`; the pose-graph residual
+//! `r = Log(Z⁻¹ · Xi⁻¹ · Xj)`; cost `½ Σ rᵀ Ω r` (GTSAM's `graph.error`, half of g2o's χ²).
 
+pub mod graph;
+pub mod init;
 pub mod io;
 pub mod linear;
+pub mod optimizer;
+mod pose_between;
+mod run;
+
+pub use graph::{FactorGraph, GraphBuildError, Initialization, pose_key};
+pub use optimizer::{
+    Damping, GnParams, LmParams, OptimizeError, OptimizeReport, Problem, StepInfo,
+    TerminationReason, gauss_newton, levenberg_marquardt,
+};
+pub use pose_between::{BetweenSE2, BetweenSE3, PoseBetween};
+pub use run::{FileOptimization, OptimizeFileError, OptimizeOptions, Solver, optimize_file};
