@@ -187,7 +187,9 @@ impl FactorGraph {
                         graph.values.insert(pose_key(v.id), se2_of(&v.pose));
                     }
                     FilePose::Se3 { .. } => {
-                        graph.values.insert(pose_key(v.id), se3_of(&v.pose, v.line)?);
+                        graph
+                            .values
+                            .insert(pose_key(v.id), se3_of(&v.pose, v.line)?);
                     }
                 }
             }
@@ -263,7 +265,7 @@ pub(crate) fn se3_of(pose: &FilePose, line: usize) -> Result<SE3, GraphBuildErro
             quaternion_xyzw: q,
         } => {
             let quat = Quaternion::new(q[3], q[0], q[1], q[2]);
-            if !(quat.norm() > 0.0) {
+            if quat.norm().is_nan() || quat.norm() <= 0.0 {
                 return Err(GraphBuildError::BadPose {
                     line,
                     reason: "zero quaternion".to_owned(),

@@ -22,7 +22,7 @@ use crate::io::{FilePose, PoseGraphFile};
 pub fn odometry(file: &PoseGraphFile, root: u64) -> Result<Values, GraphBuildError> {
     let se3 = file.pose_dim() == Some(6);
     if se3 {
-        compose::<SE3, 6>(file, root, |p, l| se3_of(p, l))
+        compose::<SE3, 6>(file, root, se3_of)
     } else {
         compose::<SE2, 3>(file, root, |p, _| Ok(se2_of(p)))
     }
@@ -60,7 +60,9 @@ fn compose<G: LieGroup<D>, const D: usize>(
     if poses.len() < ids.len() {
         let mut queue: VecDeque<u64> = poses.keys().copied().collect();
         while let Some(id) = queue.pop_front() {
-            let Some(&here) = poses.get(&id) else { continue };
+            let Some(&here) = poses.get(&id) else {
+                continue;
+            };
             for &(k, forward) in adjacency.get(&id).map_or(&[][..], Vec::as_slice) {
                 let e = &file.edges[k];
                 let other = if forward { e.to } else { e.from };

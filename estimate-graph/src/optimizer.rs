@@ -149,7 +149,11 @@ impl Problem {
     ///
     /// # Errors
     /// The first factor that cannot be linearised.
-    pub fn linearize(&mut self, graph: &FactorGraph, values: &Values) -> Result<f64, OptimizeError> {
+    pub fn linearize(
+        &mut self,
+        graph: &FactorGraph,
+        values: &Values,
+    ) -> Result<f64, OptimizeError> {
         self.normal.clear();
         let mut cost = 0.0;
         for (index, f) in graph.factors.iter().enumerate() {
@@ -292,7 +296,10 @@ fn check_anchored(
     let mut anchored_var = vec![false; n];
     for (f, vars) in factor_vars.iter().enumerate() {
         let free: Vec<usize> = vars.iter().flatten().copied().collect();
-        let touches_fixed = graph.factors[f].keys().iter().any(|k| graph.fixed.contains(k));
+        let touches_fixed = graph.factors[f]
+            .keys()
+            .iter()
+            .any(|k| graph.fixed.contains(k));
         if free.len() == 1 || (touches_fixed && !free.is_empty()) {
             anchored_var[free[0]] = true;
         }
@@ -304,8 +311,8 @@ fn check_anchored(
         }
     }
     let mut anchored_root = vec![false; n];
-    for v in 0..n {
-        if anchored_var[v] {
+    for (v, &anchored) in anchored_var.iter().enumerate() {
+        if anchored {
             let r = find(&mut parent, v);
             anchored_root[r] = true;
         }

@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::Path;
 
-use super::{FileEdge, FilePose, FileVertex, Fields, GraphIoError, PoseGraphFile, Record};
+use super::{Fields, FileEdge, FilePose, FileVertex, GraphIoError, PoseGraphFile, Record};
 
 pub(crate) const VERTEX_SE2: &str = "VERTEX_SE2";
 pub(crate) const VERTEX_SE3: &str = "VERTEX_SE3:QUAT";

@@ -9,7 +9,7 @@
 
 use nalgebra::DMatrix;
 
-use super::{FileEdge, FilePose, FileVertex, Fields, GraphIoError, Record};
+use super::{Fields, FileEdge, FilePose, FileVertex, GraphIoError, Record};
 
 pub(crate) const VERTEX2: &str = "VERTEX2";
 pub(crate) const EDGE2: &str = "EDGE2";

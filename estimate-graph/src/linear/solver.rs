@@ -12,8 +12,8 @@
 //! The trait insulates the optimisers from faer's API, which is renamed between releases.
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::linalg::cholesky::llt::factor::LltError;
+use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
@@ -101,7 +101,8 @@ impl SparseCholesky {
 impl LinearSolver for SparseCholesky {
     fn analyze(&mut self, pattern: &SparsePattern) -> Result<(), LinearSolverError> {
         let n = pattern.dim;
-        let sym = SymbolicSparseColMatRef::new_checked(n, n, &pattern.col_ptr, None, &pattern.row_idx);
+        let sym =
+            SymbolicSparseColMatRef::new_checked(n, n, &pattern.col_ptr, None, &pattern.row_idx);
         let symbolic = factorize_symbolic_cholesky(
             sym,
             Side::Upper,
@@ -133,11 +134,14 @@ impl LinearSolver for SparseCholesky {
             return Err(LinearSolverError::Usage("factorize before analyze"));
         };
         if values.len() != pattern.row_idx.len() {
-            return Err(LinearSolverError::Usage("values do not match the analysed pattern"));
+            return Err(LinearSolverError::Usage(
+                "values do not match the analysed pattern",
+            ));
         }
         self.factorized = false;
         let n = pattern.dim;
-        let sym = SymbolicSparseColMatRef::new_checked(n, n, &pattern.col_ptr, None, &pattern.row_idx);
+        let sym =
+            SymbolicSparseColMatRef::new_checked(n, n, &pattern.col_ptr, None, &pattern.row_idx);
         let a = SparseColMatRef::new(sym, values);
         let result = symbolic.factorize_numeric_llt::<f64>(
             &mut self.factor,
@@ -167,10 +171,14 @@ impl LinearSolver for SparseCholesky {
             return Err(LinearSolverError::Usage("solve before analyze"));
         };
         if !self.factorized {
-            return Err(LinearSolverError::Usage("solve without a successful factorize"));
+            return Err(LinearSolverError::Usage(
+                "solve without a successful factorize",
+            ));
         }
         if rhs.len() != symbolic.nrows() {
-            return Err(LinearSolverError::Usage("right-hand side has the wrong length"));
+            return Err(LinearSolverError::Usage(
+                "right-hand side has the wrong length",
+            ));
         }
         let llt = faer::sparse::linalg::cholesky::LltRef::new(symbolic, &self.factor);
         let n = rhs.len();

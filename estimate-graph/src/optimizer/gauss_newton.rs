@@ -2,7 +2,9 @@
 
 use std::time::Instant;
 
-use super::{Damping, GnParams, OptimizeError, OptimizeReport, Problem, StepInfo, TerminationReason};
+use super::{
+    Damping, GnParams, OptimizeError, OptimizeReport, Problem, StepInfo, TerminationReason,
+};
 use crate::graph::FactorGraph;
 
 /// Runs Gauss-Newton on `graph`, updating `graph.values` in place.

@@ -77,7 +77,12 @@ impl Default for LmParams {
     }
 }
 
-fn check(field: &'static str, value: f64, ok: bool, expected: &'static str) -> Result<(), ParamsError> {
+fn check(
+    field: &'static str,
+    value: f64,
+    ok: bool,
+    expected: &'static str,
+) -> Result<(), ParamsError> {
     if ok && !value.is_nan() {
         Ok(())
     } else {
