@@ -30,9 +30,17 @@ fn help_lists_every_subcommand() {
 #[test]
 fn bad_arguments_exit_2() {
     let out = estimate(&["optimize"]);
-    assert_eq!(out.status.code(), Some(2), "missing GRAPH must be bad input");
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "missing GRAPH must be bad input"
+    );
     let out = estimate(&["optimize", "g.g2o", "--solver", "newton"]);
-    assert_eq!(out.status.code(), Some(2), "an unknown solver must be bad input");
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "an unknown solver must be bad input"
+    );
     let text = String::from_utf8_lossy(&out.stderr);
     assert!(text.contains("lm"), "the message lists the solvers: {text}");
 }

@@ -13,7 +13,9 @@ pub enum ManifoldError {
         value: f64,
     },
     /// A quaternion whose norm is too far from one to be a rotation.
-    #[error("quaternion norm {norm} is not 1 (tolerance {tolerance}); normalise it or use the `_normalize` constructor")]
+    #[error(
+        "quaternion norm {norm} is not 1 (tolerance {tolerance}); normalise it or use the `_normalize` constructor"
+    )]
     NotUnitQuaternion {
         /// The norm found.
         norm: f64,

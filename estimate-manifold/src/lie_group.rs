@@ -68,7 +68,8 @@ pub trait LieGroup<const D: usize>: Manifold<D> + Copy + PartialEq {
     fn act(&self, point: &Self::Point) -> Self::Point;
 
     /// The action with its Jacobians `(X·p, J_out_X, J_out_p)`.
-    fn act_jac(&self, point: &Self::Point) -> (Self::Point, Self::ActJacobian, Self::PointJacobian);
+    fn act_jac(&self, point: &Self::Point)
+    -> (Self::Point, Self::ActJacobian, Self::PointJacobian);
 
     /// The adjoint matrix `Ad(X)`, with `X · Exp(ξ) = Exp(Ad(X) ξ) · X`.
     fn adjoint(&self) -> SMatrix<f64, D, D>;
