@@ -9,3 +9,7 @@
 //! models produce without knowing which sensor made them.
 //!
 //! Status: the models arrive with the project's sensors issue; this crate is empty until then.
+
+pub mod odometry;
+pub mod geodesy;
+pub mod gnss;

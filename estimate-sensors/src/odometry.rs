@@ -1,0 +1,185 @@
+//! Wheel odometry: differential drive (with the exact-moments covariance of Mirats Tur & Albores
+//! Borja 2007), skid steer (Balakirsky et al., eq. 5), Ackermann / bicycle, and the systematic
+//! calibration of wheel radii and base.
+//!
+//! Poses in this module are plain `(x, y, θ)` vectors ([`Pose2`]) in the world frame, and the
+//! covariances are over that additive parameterisation, as in the papers (P_k = P_{k-1} + ΔP_k).
+//! [`world_to_tangent_covariance`] maps such a covariance to the right-perturbation tangent space
+//! of SE(2) that the rest of `estimate` uses (X ⊕ ξ = X · Exp(ξ)).
+
+pub mod ackermann;
+pub mod calibration;
+pub mod diff_drive;
+pub mod exact_moments;
+pub mod skid_steer;
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A planar pose `(x, y, θ)` in metres and radians, world frame.
+pub type Pose2 = Vector3<f64>;
+
+/// Errors of the odometry models: invalid parameters or readings.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OdometryError {
+    /// A geometric parameter (wheel base, track, wheelbase, radius) must be finite and > 0.
+    #[error("parameter `{name}` must be finite and positive, got {value}")]
+    NonPositiveParameter {
+        /// Name of the parameter as it appears in config.
+        name: &'static str,
+        /// The rejected value.
+        value: f64,
+    },
+    /// A noise parameter must be finite and ≥ 0.
+    #[error("noise parameter `{name}` must be finite and non-negative, got {value}")]
+    InvalidNoise {
+        /// Name of the parameter.
+        name: &'static str,
+        /// The rejected value.
+        value: f64,
+    },
+    /// A reading (or input) is not finite.
+    #[error("reading `{name}` is not finite: {value}")]
+    NonFiniteReading {
+        /// Name of the offending quantity.
+        name: &'static str,
+        /// The rejected value.
+        value: f64,
+    },
+    /// A least-squares problem (calibration, identification) is degenerate.
+    #[error("degenerate least-squares problem: {0}")]
+    Degenerate(String),
+}
+
+/// How a model propagates uncertainty.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CovarianceMode {
+    /// Exact first and second moments under Gaussian wheel and heading errors
+    /// (Mirats Tur & Albores Borja 2007, Sec. II eqs. 1-3 and Appendix B eqs. 15-28).
+    #[default]
+    ExactMoments,
+    /// First-order propagation `F P Fᵀ + G Q Gᵀ`.
+    Linearised,
+}
+
+/// Noise of one wheel (or track) displacement over a step: variance
+/// `per_metre · |Δd| + floor²` (the usual model where the variance grows with the distance
+/// rolled, plus a constant floor, e.g. encoder quantisation).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WheelNoise {
+    /// Variance per metre rolled, m²/m.
+    #[serde(default)]
+    pub per_metre: f64,
+    /// Standard deviation added to every step, m.
+    #[serde(default)]
+    pub floor: f64,
+}
+
+impl Default for WheelNoise {
+    fn default() -> Self {
+        Self {
+            per_metre: 1e-4,
+            floor: 1e-4,
+        }
+    }
+}
+
+impl WheelNoise {
+    /// A noise with variance `per_metre · |Δd| + floor²`.
+    pub fn new(per_metre: f64, floor: f64) -> Result<Self, OdometryError> {
+        let n = Self { per_metre, floor };
+        n.validate()?;
+        Ok(n)
+    }
+
+    /// Checks both parameters are finite and non-negative.
+    pub fn validate(&self) -> Result<(), OdometryError> {
+        check_noise("per_metre", self.per_metre)?;
+        check_noise("floor", self.floor)?;
+        Ok(())
+    }
+
+    /// Variance of a displacement `d` (m²).
+    pub fn variance(&self, d: f64) -> f64 {
+        self.per_metre * d.abs() + self.floor * self.floor
+    }
+}
+
+/// A pose estimate with its covariance (over the additive `(x, y, θ)` parameterisation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseWithCovariance {
+    /// Mean pose.
+    pub mean: Pose2,
+    /// Covariance of the pose.
+    pub covariance: Matrix3<f64>,
+}
+
+/// Wraps an angle to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let mut r = a.rem_euclid(two_pi);
+    if r > std::f64::consts::PI {
+        r -= two_pi;
+    }
+    r
+}
+
+/// The planar rotation matrix embedded in 3×3: `blockdiag(R(θ), 1)`.
+pub fn rot3(theta: f64) -> Matrix3<f64> {
+    let (s, c) = theta.sin_cos();
+    Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+}
+
+/// Maps a covariance over the additive world parameterisation `(x, y, θ)` of a pose with heading
+/// `theta` to the right-perturbation tangent space of SE(2): to first order
+/// `X · Exp(ξ) = (x, y, θ) + (R(θ) ξ_xy, ξ_θ)`, so `Σ_ξ = A Σ Aᵀ` with `A = blockdiag(R(θ)ᵀ, 1)`.
+pub fn world_to_tangent_covariance(theta: f64, cov: &Matrix3<f64>) -> Matrix3<f64> {
+    let a = rot3(theta).transpose();
+    a * cov * a.transpose()
+}
+
+/// The relative pose of `next` seen from `prev`, as `(x, y, θ)` in `prev`'s frame
+/// (`prev⁻¹ · next` for SE(2); the angle is wrapped).
+pub fn relative_pose(prev: &Pose2, next: &Pose2) -> Pose2 {
+    let d = rot3(prev.z).transpose() * (next - prev);
+    Vector3::new(d.x, d.y, wrap_angle(next.z - prev.z))
+}
+
+/// Composes `pose ⊕ delta` where `delta` is `(x, y, θ)` in `pose`'s frame (SE(2) product;
+/// the angle is not wrapped, so headings stay continuous along a path).
+pub fn compose(pose: &Pose2, delta: &Pose2) -> Pose2 {
+    pose + rot3(pose.z) * delta
+}
+
+pub(crate) fn check_positive(name: &'static str, value: f64) -> Result<f64, OdometryError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(OdometryError::NonPositiveParameter { name, value })
+    }
+}
+
+pub(crate) fn check_noise(name: &'static str, value: f64) -> Result<f64, OdometryError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(value)
+    } else {
+        Err(OdometryError::InvalidNoise { name, value })
+    }
+}
+
+pub(crate) fn check_finite(name: &'static str, value: f64) -> Result<f64, OdometryError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(OdometryError::NonFiniteReading { name, value })
+    }
+}
+
+/// Draws a standard normal variate from any RNG.
+pub(crate) fn std_normal<R: rand::Rng + ?Sized>(rng: &mut R) -> f64 {
+    use rand_distr::Distribution;
+    let x: f64 = rand_distr::StandardNormal.sample(rng);
+    x
+}
