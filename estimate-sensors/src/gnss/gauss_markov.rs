@@ -115,6 +115,15 @@ pub enum CorrelationTimeError {
         /// The largest lag examined.
         max_lag: usize,
     },
+    /// The estimate is longer than a twentieth of the record: the mean removal biases the
+    /// sample autocorrelation by about `2τ/T`, so such an estimate cannot be trusted.
+    #[error("estimated tau = {tau:.3} s from a {duration:.3} s log: need a log of at least 20 tau")]
+    TooShort {
+        /// The (untrustworthy) estimate [s].
+        tau: f64,
+        /// Duration of the log [s].
+        duration: f64,
+    },
     /// The lag-1 correlation is not in (0, 1): the data are not a first-order process.
     #[error("lag-1 correlation {rho} is not in (0, 1)")]
     NotPositivelyCorrelated {
@@ -169,7 +178,8 @@ pub fn autocorrelation(samples: &[f64], max_lag: usize) -> Vec<f64> {
 ///    `k = 1..=k*`: `τ = −Σ (k Δt)² / Σ (k Δt) ln r(k)`.
 ///
 /// For a first-order Gauss-Markov process `r(k) = e^{−k Δt/τ}`, so both the crossing and the fit
-/// give τ; the fit uses every lag of the decay instead of one noisy crossing.
+/// give τ; the fit uses every lag of the decay instead of one noisy crossing. Estimates longer
+/// than a twentieth of the record are refused ([`CorrelationTimeError::TooShort`]).
 pub fn estimate_correlation_time(samples: &[f64], dt: f64) -> Result<f64, CorrelationTimeError> {
     let (x, c0) = check(samples, dt)?;
     let n = x.len();
@@ -182,7 +192,7 @@ pub fn estimate_correlation_time(samples: &[f64], dt: f64) -> Result<f64, Correl
         if r <= 0.0 {
             // Fell past zero before 1/e was seen on a sampled lag (τ < Δt): use what we have.
             return if den < 0.0 {
-                Ok(-num / den)
+                long_enough(-num / den, n, dt)
             } else {
                 Err(CorrelationTimeError::NotPositivelyCorrelated { rho: r })
             };
@@ -191,10 +201,19 @@ pub fn estimate_correlation_time(samples: &[f64], dt: f64) -> Result<f64, Correl
         num += t * t;
         den += t * r.ln();
         if r < threshold {
-            return Ok(-num / den);
+            return long_enough(-num / den, n, dt);
         }
     }
     Err(CorrelationTimeError::NoDecay { max_lag })
+}
+
+fn long_enough(tau: f64, n: usize, dt: f64) -> Result<f64, CorrelationTimeError> {
+    let duration = n as f64 * dt;
+    if duration < 20.0 * tau {
+        Err(CorrelationTimeError::TooShort { tau, duration })
+    } else {
+        Ok(tau)
+    }
 }
 
 /// Correlation time τ [s] by the paper's OLS route (Mirats Tur & Albores Borja, Appendix C):
@@ -210,5 +229,5 @@ pub fn estimate_correlation_time_ar1(
     if !(rho > 0.0 && rho < 1.0) {
         return Err(CorrelationTimeError::NotPositivelyCorrelated { rho });
     }
-    Ok(-dt / rho.ln())
+    long_enough(-dt / rho.ln(), x.len(), dt)
 }
