@@ -11,5 +11,8 @@
 //! Status: the models arrive with the project's sensors issue; this crate is empty until then.
 
 pub mod odometry;
+pub mod motion;
+pub mod ins;
+pub mod motor;
 pub mod geodesy;
 pub mod gnss;

@@ -26,9 +26,13 @@ fn recovers_radii_and_base() {
         };
         let wr = wr + rng.random_range(-0.2..0.2);
         let wl = wl + rng.random_range(-0.2..0.2);
-        let next = truth_model.propagate(poses.last().unwrap(), &WheelReading::new(rr * wr, rl * wl));
+        let next =
+            truth_model.propagate(poses.last().unwrap(), &WheelReading::new(rr * wr, rl * wl));
         poses.push(next);
-        enc.push(EncoderStep { right: wr + noise.sample(&mut rng), left: wl + noise.sample(&mut rng) });
+        enc.push(EncoderStep {
+            right: wr + noise.sample(&mut rng),
+            left: wl + noise.sample(&mut rng),
+        });
     }
     let c = calibrate_diff_drive(&poses, &enc).unwrap();
     println!("calibration: {c:?} (truth r_R = {rr}, r_L = {rl}, b = {b})");
@@ -40,8 +44,25 @@ fn recovers_radii_and_base() {
 #[test]
 fn degenerate_paths_are_errors() {
     let poses = vec![Vector3::zeros(); 3];
-    assert!(calibrate_diff_drive(&poses, &[EncoderStep { right: 1.0, left: 1.0 }]).is_err());
-    let straight: Vec<_> = (0..5).map(|k| Vector3::new(0.1 * k as f64, 0.0, 0.0)).collect();
-    let enc = vec![EncoderStep { right: 1.0, left: 1.0 }; 4];
+    assert!(
+        calibrate_diff_drive(
+            &poses,
+            &[EncoderStep {
+                right: 1.0,
+                left: 1.0
+            }]
+        )
+        .is_err()
+    );
+    let straight: Vec<_> = (0..5)
+        .map(|k| Vector3::new(0.1 * k as f64, 0.0, 0.0))
+        .collect();
+    let enc = vec![
+        EncoderStep {
+            right: 1.0,
+            left: 1.0
+        };
+        4
+    ];
     assert!(calibrate_diff_drive(&straight, &enc).is_err());
 }

@@ -19,10 +19,9 @@ fn rel_err(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
 fn sample_cov(samples: &[Vector3<f64>]) -> (Vector3<f64>, Matrix3<f64>) {
     let n = samples.len() as f64;
     let mean = samples.iter().fold(Vector3::zeros(), |a, s| a + s) / n;
-    let cov = samples
-        .iter()
-        .fold(Matrix3::zeros(), |a, s| a + (s - mean) * (s - mean).transpose())
-        / (n - 1.0);
+    let cov = samples.iter().fold(Matrix3::zeros(), |a, s| {
+        a + (s - mean) * (s - mean).transpose()
+    }) / (n - 1.0);
     (mean, cov)
 }
 
@@ -64,7 +63,8 @@ fn jacobians_match_finite_differences() {
             for j in 0..3 {
                 let mut e = Vector3::zeros();
                 e[j] = h;
-                let d = (model.propagate(&(pose + e), &r) - model.propagate(&(pose - e), &r)) / (2.0 * h);
+                let d = (model.propagate(&(pose + e), &r) - model.propagate(&(pose - e), &r))
+                    / (2.0 * h);
                 fnum.set_column(j, &d);
             }
             let g = model.jacobian_input(&pose, &r);
@@ -77,8 +77,14 @@ fn jacobians_match_finite_differences() {
                 let d = (model.propagate(&pose, &rp) - model.propagate(&pose, &rm)) / (2.0 * h);
                 gnum.set_column(j, &d);
             }
-            let ef = rel_err(&DMatrix::from_column_slice(3, 3, f.as_slice()), &DMatrix::from_column_slice(3, 3, fnum.as_slice()));
-            let eg = rel_err(&DMatrix::from_column_slice(3, 2, g.as_slice()), &DMatrix::from_column_slice(3, 2, gnum.as_slice()));
+            let ef = rel_err(
+                &DMatrix::from_column_slice(3, 3, f.as_slice()),
+                &DMatrix::from_column_slice(3, 3, fnum.as_slice()),
+            );
+            let eg = rel_err(
+                &DMatrix::from_column_slice(3, 2, g.as_slice()),
+                &DMatrix::from_column_slice(3, 2, gnum.as_slice()),
+            );
             assert!(ef < 1e-6, "F rel err {ef}");
             assert!(eg < 1e-6, "G rel err {eg}");
         }
@@ -126,18 +132,28 @@ fn increment_covariance_matches_monte_carlo() {
     for base in models() {
         for mode in [CovarianceMode::ExactMoments, CovarianceMode::Linearised] {
             let model = base.with_covariance(mode);
-            for r in [WheelReading::new(0.30, 0.22), WheelReading::new(0.5, -0.1), WheelReading::new(0.2, 0.2)] {
+            for r in [
+                WheelReading::new(0.30, 0.22),
+                WheelReading::new(0.5, -0.1),
+                WheelReading::new(0.2, 0.2),
+            ] {
                 let samples: Vec<_> = (0..n)
                     .map(|_| model.increment(&model.sample_reading(&r, &mut rng)))
                     .collect();
                 let (mean, mc) = sample_cov(&samples);
                 let claimed = model.increment_covariance(&r);
                 let e = frob_rel(&claimed, &mc);
-                assert!(e < 0.05, "{mode:?} {:?} {r:?}: rel {e}\n{claimed}\n{mc}", model.integration);
+                assert!(
+                    e < 0.05,
+                    "{mode:?} {:?} {r:?}: rel {e}\n{claimed}\n{mc}",
+                    model.integration
+                );
                 if mode == CovarianceMode::ExactMoments {
                     let m = model.increment_moments(&r, 0.0, 0.0).mean;
                     for i in 0..3 {
-                        assert!((m[i] - mean[i]).abs() < 4.0 * (mc[(i, i)] / n as f64).sqrt() + 1e-12);
+                        assert!(
+                            (m[i] - mean[i]).abs() < 4.0 * (mc[(i, i)] / n as f64).sqrt() + 1e-12
+                        );
                     }
                 }
             }
@@ -171,11 +187,25 @@ fn large_heading_uncertainty_exact_vs_linearised_vs_monte_carlo() {
         let pl = lin.propagate_with_covariance(&prev, &r).unwrap();
         let ee = frob_rel(&pe.covariance, &mc_cov);
         let el = frob_rel(&pl.covariance, &mc_cov);
-        println!("integration {:?}, sigma_theta = 0.8 rad, {n} samples", exact.integration);
-        println!("  Monte Carlo mean {:.5?}\n  exact mean (eq. 28) {:.5?}\n  linearised mean {:.5?}", mc_mean.as_slice(), pe.mean.as_slice(), pl.mean.as_slice());
-        println!("  Monte Carlo cov{mc_cov:.5}  exact-moments cov (rel Frobenius err {ee:.4}){:.5}  linearised cov (rel Frobenius err {el:.4}){:.5}", pe.covariance, pl.covariance);
+        println!(
+            "integration {:?}, sigma_theta = 0.8 rad, {n} samples",
+            exact.integration
+        );
+        println!(
+            "  Monte Carlo mean {:.5?}\n  exact mean (eq. 28) {:.5?}\n  linearised mean {:.5?}",
+            mc_mean.as_slice(),
+            pe.mean.as_slice(),
+            pl.mean.as_slice()
+        );
+        println!(
+            "  Monte Carlo cov{mc_cov:.5}  exact-moments cov (rel Frobenius err {ee:.4}){:.5}  linearised cov (rel Frobenius err {el:.4}){:.5}",
+            pe.covariance, pl.covariance
+        );
         assert!(ee < 0.05, "exact rel err {ee}");
-        assert!(el > 0.15, "linearised should be measurably wrong, rel err {el}");
+        assert!(
+            el > 0.15,
+            "linearised should be measurably wrong, rel err {el}"
+        );
         for i in 0..3 {
             let se = (mc_cov[(i, i)] / n as f64).sqrt();
             assert!((pe.mean[i] - mc_mean[i]).abs() < 4.0 * se, "mean {i}");
@@ -240,6 +270,12 @@ fn bad_parameters_are_typed_errors() {
     assert!(DiffDrive::new(f64::NAN).is_err());
     assert!(WheelNoise::new(-1.0, 0.0).is_err());
     let m = models()[0];
-    let prev = PoseWithCovariance { mean: Vector3::zeros(), covariance: Matrix3::zeros() };
-    assert!(m.propagate_with_covariance(&prev, &WheelReading::new(f64::INFINITY, 0.0)).is_err());
+    let prev = PoseWithCovariance {
+        mean: Vector3::zeros(),
+        covariance: Matrix3::zeros(),
+    };
+    assert!(
+        m.propagate_with_covariance(&prev, &WheelReading::new(f64::INFINITY, 0.0))
+            .is_err()
+    );
 }

@@ -9,7 +9,10 @@
 use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::{OdometryError, Pose2, PoseWithCovariance, check_finite, check_noise, check_positive, relative_pose, rot3, std_normal};
+use super::{
+    OdometryError, Pose2, PoseWithCovariance, check_finite, check_noise, check_positive,
+    relative_pose, rot3, std_normal,
+};
 
 /// One Ackermann reading: speed and steering angle held over `dt`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -29,7 +32,10 @@ impl AckermannReading {
         check_finite("steering", self.steering)?;
         check_noise("dt", self.dt)?;
         if self.steering.abs() >= std::f64::consts::FRAC_PI_2 {
-            return Err(OdometryError::NonFiniteReading { name: "steering", value: self.steering });
+            return Err(OdometryError::NonFiniteReading {
+                name: "steering",
+                value: self.steering,
+            });
         }
         Ok(())
     }
@@ -46,7 +52,12 @@ pub(crate) fn arc_functions(x: f64) -> (f64, f64, f64, f64) {
         (a, da, b, db)
     } else {
         let (s, c) = x.sin_cos();
-        (s / x, (x * c - s) / (x * x), (1.0 - c) / x, (x * s - (1.0 - c)) / (x * x))
+        (
+            s / x,
+            (x * c - s) / (x * x),
+            (1.0 - c) / x,
+            (x * s - (1.0 - c)) / (x * x),
+        )
     }
 }
 
@@ -63,8 +74,16 @@ pub struct Ackermann {
 
 impl Ackermann {
     /// A model with wheelbase `L` (m) and noise standard deviations.
-    pub fn new(wheelbase: f64, sigma_speed: f64, sigma_steering: f64) -> Result<Self, OdometryError> {
-        let m = Self { wheelbase, sigma_speed, sigma_steering };
+    pub fn new(
+        wheelbase: f64,
+        sigma_speed: f64,
+        sigma_steering: f64,
+    ) -> Result<Self, OdometryError> {
+        let m = Self {
+            wheelbase,
+            sigma_speed,
+            sigma_steering,
+        };
         m.validate()?;
         Ok(m)
     }
@@ -79,7 +98,12 @@ impl Ackermann {
 
     /// Covariance of `(speed, steering)`.
     pub fn input_covariance(&self) -> Matrix2<f64> {
-        Matrix2::new(self.sigma_speed.powi(2), 0.0, 0.0, self.sigma_steering.powi(2))
+        Matrix2::new(
+            self.sigma_speed.powi(2),
+            0.0,
+            0.0,
+            self.sigma_steering.powi(2),
+        )
     }
 
     /// The increment `(Δx, Δy, Δθ)` in the previous pose's frame (exact arc).
@@ -153,19 +177,36 @@ impl Ackermann {
     /// The noise-free reading for the motion `prev → next` over `dt` seconds: the arc through
     /// both poses (chord `c`, `d = c · (Δθ/2)/sin(Δθ/2)`, signed by the forward displacement),
     /// `v = d/dt`, `δ = atan(L Δθ/d)`. Exact for motions that follow the model.
-    pub fn reading_between(&self, prev: &Pose2, next: &Pose2, dt: f64) -> Result<AckermannReading, OdometryError> {
+    pub fn reading_between(
+        &self,
+        prev: &Pose2,
+        next: &Pose2,
+        dt: f64,
+    ) -> Result<AckermannReading, OdometryError> {
         check_positive("dt", dt)?;
         let rel = relative_pose(prev, next);
         let chord = rel.xy().norm();
         let half = 0.5 * rel.z;
         let (a_half, _, _, _) = arc_functions(half);
         let d = (chord / a_half).copysign(rel.x * half.cos() + rel.y * half.sin());
-        let steering = if d.abs() < 1e-12 { 0.0 } else { (self.wheelbase * rel.z / d).atan() };
-        Ok(AckermannReading { speed: d / dt, steering, dt })
+        let steering = if d.abs() < 1e-12 {
+            0.0
+        } else {
+            (self.wheelbase * rel.z / d).atan()
+        };
+        Ok(AckermannReading {
+            speed: d / dt,
+            steering,
+            dt,
+        })
     }
 
     /// Adds this model's noise to a reading.
-    pub fn sample_reading<R: rand::Rng + ?Sized>(&self, r: &AckermannReading, rng: &mut R) -> AckermannReading {
+    pub fn sample_reading<R: rand::Rng + ?Sized>(
+        &self,
+        r: &AckermannReading,
+        rng: &mut R,
+    ) -> AckermannReading {
         AckermannReading {
             speed: r.speed + self.sigma_speed * std_normal(rng),
             steering: r.steering + self.sigma_steering * std_normal(rng),

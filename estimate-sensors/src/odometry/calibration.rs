@@ -35,7 +35,10 @@ pub struct DiffDriveCalibration {
 
 /// Fits `(r_R, r_L, b)` from the ground-truth poses `truth` (`n + 1` of them) and the encoder
 /// rotations of the `n` steps between them.
-pub fn calibrate_diff_drive(truth: &[Pose2], encoders: &[EncoderStep]) -> Result<DiffDriveCalibration, OdometryError> {
+pub fn calibrate_diff_drive(
+    truth: &[Pose2],
+    encoders: &[EncoderStep],
+) -> Result<DiffDriveCalibration, OdometryError> {
     if truth.len() != encoders.len() + 1 {
         return Err(OdometryError::Degenerate(format!(
             "{} poses for {} encoder steps (need one more pose than steps)",
@@ -56,15 +59,15 @@ pub fn calibrate_diff_drive(truth: &[Pose2], encoders: &[EncoderStep]) -> Result
         incs.push(d.z);
     }
     let scale = ata.norm();
-    if !(scale > 0.0) || ata.determinant().abs() <= 1e-12 * scale * scale {
+    if !scale.is_finite() || scale <= 0.0 || ata.determinant().abs() <= 1e-12 * scale * scale {
         return Err(OdometryError::Degenerate(
-            "the path does not separate the two wheel radii (drive with different wheel rotations)".into(),
+            "the path does not separate the two wheel radii (drive with different wheel rotations)"
+                .into(),
         ));
     }
-    let radii = ata
-        .try_inverse()
-        .ok_or_else(|| OdometryError::Degenerate("singular normal equations for the radii".into()))?
-        * atb;
+    let radii = ata.try_inverse().ok_or_else(|| {
+        OdometryError::Degenerate("singular normal equations for the radii".into())
+    })? * atb;
     let (rr, rl) = (radii.x, radii.y);
     let (mut uu, mut ut) = (0.0, 0.0);
     for (e, dth) in encoders.iter().zip(&incs) {
@@ -72,14 +75,26 @@ pub fn calibrate_diff_drive(truth: &[Pose2], encoders: &[EncoderStep]) -> Result
         uu += u * u;
         ut += u * dth;
     }
-    if !(ut.abs() > 0.0) || !(uu > 0.0) {
-        return Err(OdometryError::Degenerate("the path has no rotation: the wheel base is unobservable".into()));
+    if !ut.is_finite() || ut == 0.0 || uu.is_nan() || uu <= 0.0 {
+        return Err(OdometryError::Degenerate(
+            "the path has no rotation: the wheel base is unobservable".into(),
+        ));
     }
     let wheel_base = uu / ut;
-    if !(rr > 0.0 && rl > 0.0 && wheel_base > 0.0) {
+    if rr.is_nan()
+        || rl.is_nan()
+        || rr <= 0.0
+        || rl <= 0.0
+        || wheel_base.is_nan()
+        || wheel_base <= 0.0
+    {
         return Err(OdometryError::Degenerate(format!(
             "non-physical fit r_R = {rr}, r_L = {rl}, b = {wheel_base}"
         )));
     }
-    Ok(DiffDriveCalibration { radius_right: rr, radius_left: rl, wheel_base })
+    Ok(DiffDriveCalibration {
+        radius_right: rr,
+        radius_left: rl,
+        wheel_base,
+    })
 }

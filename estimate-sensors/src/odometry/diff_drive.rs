@@ -206,7 +206,12 @@ impl DiffDrive {
 
     /// Exact moments of the increment in the world frame when the previous heading is
     /// `N(theta, var_theta)` (Appendix B eqs. 22-28, generalised to midpoint integration).
-    pub fn increment_moments(&self, reading: &WheelReading, theta: f64, var_theta: f64) -> IncrementMoments {
+    pub fn increment_moments(
+        &self,
+        reading: &WheelReading,
+        theta: f64,
+        var_theta: f64,
+    ) -> IncrementMoments {
         exact_moments::increment_moments(&self.wheel_step(reading), theta, var_theta)
     }
 
@@ -224,7 +229,11 @@ impl DiffDrive {
 
     /// The cross-covariance cov[P_{k-1}, ΔP_k] (Stein form; zero in linearised mode, where the
     /// dependence on P_{k-1} is carried by `F` instead).
-    pub fn cross_covariance(&self, prev: &PoseWithCovariance, reading: &WheelReading) -> Matrix3<f64> {
+    pub fn cross_covariance(
+        &self,
+        prev: &PoseWithCovariance,
+        reading: &WheelReading,
+    ) -> Matrix3<f64> {
         match self.covariance {
             CovarianceMode::ExactMoments => exact_moments::cross_covariance_stein(
                 &self.wheel_step(reading),
@@ -247,8 +256,11 @@ impl DiffDrive {
         self.validate()?;
         Ok(match self.covariance {
             CovarianceMode::ExactMoments => {
-                let (mean, covariance) =
-                    exact_moments::propagate(&self.wheel_step(reading), &prev.mean, &prev.covariance);
+                let (mean, covariance) = exact_moments::propagate(
+                    &self.wheel_step(reading),
+                    &prev.mean,
+                    &prev.covariance,
+                );
                 PoseWithCovariance { mean, covariance }
             }
             CovarianceMode::Linearised => {
@@ -276,7 +288,11 @@ impl DiffDrive {
     }
 
     /// Adds this model's wheel noise to a reading.
-    pub fn sample_reading<R: rand::Rng + ?Sized>(&self, reading: &WheelReading, rng: &mut R) -> WheelReading {
+    pub fn sample_reading<R: rand::Rng + ?Sized>(
+        &self,
+        reading: &WheelReading,
+        rng: &mut R,
+    ) -> WheelReading {
         let sr = self.noise_right.variance(reading.right).sqrt();
         let sl = self.noise_left.variance(reading.left).sqrt();
         WheelReading::new(

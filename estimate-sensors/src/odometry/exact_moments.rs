@@ -151,7 +151,11 @@ pub fn increment_moments(step: &WheelStep, theta: f64, var_theta: f64) -> Increm
 /// zero-mean Gaussian with covariance `prev_cov`, ΔP depends on it only through ε_θ, so
 /// `E[ε_i g] = cov(ε_i, ε_θ) E[∂g/∂ε_θ]` with `∂Δx/∂ε_θ = −Δy`, `∂Δy/∂ε_θ = Δx`,
 /// `∂Δθ/∂ε_θ = 0`: the cross-covariance is `prev_cov[:, θ] · (−E[Δy], E[Δx], 0)`.
-pub fn cross_covariance_stein(step: &WheelStep, theta: f64, prev_cov: &Matrix3<f64>) -> Matrix3<f64> {
+pub fn cross_covariance_stein(
+    step: &WheelStep,
+    theta: f64,
+    prev_cov: &Matrix3<f64>,
+) -> Matrix3<f64> {
     let m = increment_moments(step, theta, prev_cov[(2, 2)]).mean;
     let d = Vector3::new(-m.y, m.x, 0.0);
     prev_cov.column(2) * d.transpose()
@@ -162,7 +166,11 @@ pub fn cross_covariance_stein(step: &WheelStep, theta: f64, prev_cov: &Matrix3<f
 /// `E[γ_j e^{iε_θ}] = i q_j λ_j Π_m e^{−q_m² λ_m / 2}` (each factor is a scalar Gaussian
 /// characteristic function), then `cov[ε, ΔP] = Q E[γ ΔPᵀ]`. The paper does not print the final
 /// expressions ("quite complicated"); this is the computation it outlines.
-pub fn cross_covariance_eigen(step: &WheelStep, theta: f64, prev_cov: &Matrix3<f64>) -> Matrix3<f64> {
+pub fn cross_covariance_eigen(
+    step: &WheelStep,
+    theta: f64,
+    prev_cov: &Matrix3<f64>,
+) -> Matrix3<f64> {
     let eig = SymmetricEigen::new(*prev_cov);
     let q = eig.eigenvectors;
     let lambda = eig.eigenvalues.map(|l| l.max(0.0));
@@ -186,7 +194,11 @@ pub fn cross_covariance_eigen(step: &WheelStep, theta: f64, prev_cov: &Matrix3<f
 /// The full recursion of Sec. II eqs. 1-3 for one step: returns `(E[P_k], cov[P_k])` with
 /// `P_k = P_{k-1} + ΔP_k`, `cov[P_k] = cov[P_{k-1}] + cov[ΔP_k] + C + Cᵀ`,
 /// `C = cov[P_{k-1}, ΔP_k]` (Stein form).
-pub fn propagate(step: &WheelStep, prev: &Vector3<f64>, prev_cov: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
+pub fn propagate(
+    step: &WheelStep,
+    prev: &Vector3<f64>,
+    prev_cov: &Matrix3<f64>,
+) -> (Vector3<f64>, Matrix3<f64>) {
     let m = increment_moments(step, prev.z, prev_cov[(2, 2)]);
     let c = cross_covariance_stein(step, prev.z, prev_cov);
     let cov = prev_cov + m.covariance + c + c.transpose();

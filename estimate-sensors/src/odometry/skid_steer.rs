@@ -18,7 +18,9 @@ use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::diff_drive::WheelReading;
-use super::{OdometryError, Pose2, PoseWithCovariance, WheelNoise, check_positive, relative_pose, std_normal};
+use super::{
+    OdometryError, Pose2, PoseWithCovariance, WheelNoise, check_positive, relative_pose, std_normal,
+};
 
 /// A skid-steer odometry model; readings are [`WheelReading`]s of the track displacements
 /// (`right` = U_r, `left` = U_l).
@@ -70,7 +72,11 @@ impl SkidSteer {
     pub fn propagate(&self, prev: &Pose2, reading: &WheelReading) -> Pose2 {
         let s = 0.5 * (reading.right + reading.left);
         let dth = ((reading.right - reading.left) / self.track).atan();
-        Vector3::new(prev.x + s * prev.z.cos(), prev.y + s * prev.z.sin(), prev.z + dth)
+        Vector3::new(
+            prev.x + s * prev.z.cos(),
+            prev.y + s * prev.z.sin(),
+            prev.z + dth,
+        )
     }
 
     /// The increment in the previous pose's frame.
@@ -110,7 +116,8 @@ impl SkidSteer {
         self.validate()?;
         let f = self.jacobian_pose(&prev.mean, reading);
         let g = self.jacobian_input(&prev.mean, reading);
-        let cov = f * prev.covariance * f.transpose() + g * self.input_covariance(reading) * g.transpose();
+        let cov = f * prev.covariance * f.transpose()
+            + g * self.input_covariance(reading) * g.transpose();
         Ok(PoseWithCovariance {
             mean: self.propagate(&prev.mean, reading),
             covariance: 0.5 * (cov + cov.transpose()),
@@ -127,7 +134,11 @@ impl SkidSteer {
     }
 
     /// Adds this model's track noise to a reading.
-    pub fn sample_reading<R: rand::Rng + ?Sized>(&self, reading: &WheelReading, rng: &mut R) -> WheelReading {
+    pub fn sample_reading<R: rand::Rng + ?Sized>(
+        &self,
+        reading: &WheelReading,
+        rng: &mut R,
+    ) -> WheelReading {
         let sr = self.noise_right.variance(reading.right).sqrt();
         let sl = self.noise_left.variance(reading.left).sqrt();
         WheelReading::new(
