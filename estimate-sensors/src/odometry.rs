@@ -13,8 +13,71 @@ pub mod diff_drive;
 pub mod exact_moments;
 pub mod skid_steer;
 
+use estimate_core::{BetweenResidual, BinaryFactor, Gaussian, Key};
+use estimate_manifold::{LieGroup, SE2};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
+
+/// The relative-pose factor every odometry model produces: `r = Log(Z⁻¹ · X_{k-1}⁻¹ · X_k)`
+/// on two SE(2) states with a full 3×3 Gaussian noise.
+pub type OdometryFactor = BinaryFactor<BetweenResidual<SE2, 3>, 3, 3, 3>;
+
+/// `(x, y, θ)` as an SE(2) element.
+pub fn to_se2(p: &Pose2) -> SE2 {
+    SE2::new(p.x, p.y, p.z)
+}
+
+/// An SE(2) element as `(x, y, θ)`.
+pub fn from_se2(p: &SE2) -> Pose2 {
+    Vector3::new(p.x(), p.y(), p.theta())
+}
+
+/// The measurement `Z` and its covariance in the right tangent space at `Z`, from an increment
+/// `(Δx, Δy, Δθ)` in the previous frame and its covariance over that parameterisation
+/// (first-order map [`world_to_tangent_covariance`] at `Δθ`).
+pub fn between_measurement(increment: &Pose2, local_cov: &Matrix3<f64>) -> (SE2, Matrix3<f64>) {
+    let cov = world_to_tangent_covariance(increment.z, local_cov);
+    (to_se2(increment), 0.5 * (cov + cov.transpose()))
+}
+
+/// A between factor from `key_prev` to `key_next` for an increment and its covariance (see
+/// [`between_measurement`]). `floor` (a standard deviation, m and rad) is added in quadrature
+/// to each tangent component: two wheel noises give a rank-2 covariance of a 3-D increment
+/// (the no-lateral-slip direction has no first-order noise), which a Gaussian factor cannot
+/// invert; the floor stands for the unmodelled slip.
+pub fn between_factor(
+    key_prev: Key,
+    key_next: Key,
+    increment: &Pose2,
+    local_cov: &Matrix3<f64>,
+    floor: f64,
+    name: &str,
+) -> Result<OdometryFactor, OdometryError> {
+    let (z, cov) = between_measurement(increment, local_cov);
+    let cov = cov + Matrix3::identity() * (floor * floor);
+    let noise =
+        Gaussian::from_covariance_fixed(cov).map_err(|e| OdometryError::Factor(e.to_string()))?;
+    BinaryFactor::new(
+        BetweenResidual::new(z).with_name(name),
+        key_prev,
+        key_next,
+        Box::new(noise),
+    )
+    .map_err(|e| OdometryError::Factor(e.to_string()))
+}
+
+/// The default [`between_factor`] floor: 1e-4 (m, rad).
+pub const DEFAULT_FACTOR_FLOOR: f64 = 1e-4;
+
+/// Serde default of the factor floor fields.
+pub(crate) fn default_factor_floor() -> f64 {
+    DEFAULT_FACTOR_FLOOR
+}
+
+/// The initial guess of the new state: `X_{k-1} · Z`.
+pub fn predict_state(prev: &SE2, increment: &Pose2) -> SE2 {
+    prev.compose(&to_se2(increment))
+}
 
 /// A planar pose `(x, y, θ)` in metres and radians, world frame.
 pub type Pose2 = Vector3<f64>;
@@ -46,6 +109,9 @@ pub enum OdometryError {
         /// The rejected value.
         value: f64,
     },
+    /// The factor could not be built (e.g. a singular covariance from zero noise).
+    #[error("cannot build the odometry factor: {0}")]
+    Factor(String),
     /// A least-squares problem (calibration, identification) is degenerate.
     #[error("degenerate least-squares problem: {0}")]
     Degenerate(String),

@@ -70,6 +70,10 @@ pub struct Ackermann {
     pub sigma_speed: f64,
     /// Standard deviation of the steering reading (rad).
     pub sigma_steering: f64,
+    /// Standard deviation added to each tangent component of the between factor's noise
+    /// (see [`super::between_factor`]).
+    #[serde(default = "super::default_factor_floor")]
+    pub factor_floor: f64,
 }
 
 impl Ackermann {
@@ -83,6 +87,7 @@ impl Ackermann {
             wheelbase,
             sigma_speed,
             sigma_steering,
+            factor_floor: super::DEFAULT_FACTOR_FLOOR,
         };
         m.validate()?;
         Ok(m)
@@ -93,6 +98,7 @@ impl Ackermann {
         check_positive("wheelbase", self.wheelbase)?;
         check_noise("sigma_speed", self.sigma_speed)?;
         check_noise("sigma_steering", self.sigma_steering)?;
+        check_noise("factor_floor", self.factor_floor)?;
         Ok(())
     }
 
@@ -223,5 +229,34 @@ impl Ackermann {
         rng: &mut R,
     ) -> Result<AckermannReading, OdometryError> {
         Ok(self.sample_reading(&self.reading_between(truth_prev, truth_next, dt)?, rng))
+    }
+
+    /// The between factor `X_{k-1} → X_k` for a reading (first-order increment covariance
+    /// mapped to the tangent space at the measurement).
+    pub fn between_factor(
+        &self,
+        key_prev: estimate_core::Key,
+        key_next: estimate_core::Key,
+        reading: &AckermannReading,
+    ) -> Result<super::OdometryFactor, OdometryError> {
+        reading.validate()?;
+        self.validate()?;
+        super::between_factor(
+            key_prev,
+            key_next,
+            &self.increment(reading),
+            &self.increment_covariance(reading),
+            self.factor_floor,
+            "ackermann_odometry",
+        )
+    }
+
+    /// The initial guess of the new state, `X_{k-1} · Z`.
+    pub fn predict_state(
+        &self,
+        prev: &estimate_manifold::SE2,
+        reading: &AckermannReading,
+    ) -> estimate_manifold::SE2 {
+        super::predict_state(prev, &self.increment(reading))
     }
 }

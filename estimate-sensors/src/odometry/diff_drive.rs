@@ -101,6 +101,10 @@ pub struct DiffDrive {
     pub integration: Integration,
     /// Covariance propagation.
     pub covariance: CovarianceMode,
+    /// Standard deviation added to each tangent component of the between factor's noise
+    /// (see [`super::between_factor`]).
+    #[serde(default = "super::default_factor_floor")]
+    pub factor_floor: f64,
 }
 
 impl DiffDrive {
@@ -112,6 +116,7 @@ impl DiffDrive {
             noise_left: WheelNoise::default(),
             integration: Integration::Midpoint,
             covariance: CovarianceMode::ExactMoments,
+            factor_floor: super::DEFAULT_FACTOR_FLOOR,
         })
     }
 
@@ -137,6 +142,7 @@ impl DiffDrive {
     /// Checks the parameters.
     pub fn validate(&self) -> Result<(), OdometryError> {
         check_positive("wheel_base", self.wheel_base)?;
+        super::check_noise("factor_floor", self.factor_floor)?;
         self.noise_right.validate()?;
         self.noise_left.validate()
     }
@@ -309,5 +315,34 @@ impl DiffDrive {
         rng: &mut R,
     ) -> WheelReading {
         self.sample_reading(&self.reading_between(truth_prev, truth_next), rng)
+    }
+
+    /// The between factor `X_{k-1} → X_k` for a reading: measurement = the increment, noise =
+    /// [`Self::increment_covariance`] mapped to the tangent space at the measurement.
+    pub fn between_factor(
+        &self,
+        key_prev: estimate_core::Key,
+        key_next: estimate_core::Key,
+        reading: &WheelReading,
+    ) -> Result<super::OdometryFactor, OdometryError> {
+        reading.validate()?;
+        self.validate()?;
+        super::between_factor(
+            key_prev,
+            key_next,
+            &self.increment(reading),
+            &self.increment_covariance(reading),
+            self.factor_floor,
+            "diff_drive_odometry",
+        )
+    }
+
+    /// The initial guess of the new state, `X_{k-1} · Z`.
+    pub fn predict_state(
+        &self,
+        prev: &estimate_manifold::SE2,
+        reading: &WheelReading,
+    ) -> estimate_manifold::SE2 {
+        super::predict_state(prev, &self.increment(reading))
     }
 }
