@@ -87,9 +87,15 @@ fn factor_jacobians_and_zero_error() {
         .unwrap()
         .with_noise(WheelNoise::new(0.0, 0.0).unwrap());
     zero.factor_floor = 0.0;
-    assert!(zero.between_factor(a, b, &WheelReading::new(0.1, 0.1)).is_err());
+    assert!(
+        zero.between_factor(a, b, &WheelReading::new(0.1, 0.1))
+            .is_err()
+    );
     zero.factor_floor = -1.0;
-    assert!(zero.between_factor(a, b, &WheelReading::new(0.1, 0.1)).is_err());
+    assert!(
+        zero.between_factor(a, b, &WheelReading::new(0.1, 0.1))
+            .is_err()
+    );
 }
 
 #[test]
