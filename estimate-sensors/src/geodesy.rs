@@ -130,17 +130,7 @@ pub fn ecef_to_geodetic(ecef: &Vector3<f64>) -> Geodetic {
 pub fn ecef_to_enu_rotation(lat: f64, lon: f64) -> Matrix3<f64> {
     let (sl, cl) = lat.sin_cos();
     let (so, co) = lon.sin_cos();
-    Matrix3::new(
-        -so,
-        co,
-        0.0,
-        -sl * co,
-        -sl * so,
-        cl,
-        cl * co,
-        cl * so,
-        sl,
-    )
+    Matrix3::new(-so, co, 0.0, -sl * co, -sl * so, cl, cl * co, cl * so, sl)
 }
 
 /// A local east-north-up frame tangent to the WGS-84 ellipsoid at an origin.

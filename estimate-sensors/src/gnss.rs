@@ -96,7 +96,9 @@ impl EnuSigmas {
 pub fn fix_to_enu(fix: &GnssFix, datum: &Datum, fallback: &EnuSigmas) -> Option<PositionEnu> {
     let frame = datum.frame()?;
     let enu = frame.to_enu(&fix.geodetic());
-    let covariance = fix.covariance_matrix().unwrap_or_else(|| fallback.covariance());
+    let covariance = fix
+        .covariance_matrix()
+        .unwrap_or_else(|| fallback.covariance());
     Some(PositionEnu {
         enu,
         covariance: Some(covariance),

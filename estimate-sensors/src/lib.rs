@@ -10,9 +10,12 @@
 //!
 //! Status: the models arrive with the project's sensors issue; this crate is empty until then.
 
-pub mod odometry;
-pub mod motion;
-pub mod ins;
-pub mod motor;
 pub mod geodesy;
 pub mod gnss;
+pub mod ins;
+pub mod laser;
+pub mod motion;
+pub mod motor;
+pub mod nmea;
+pub mod odometry;
+pub mod readers;

@@ -31,11 +31,18 @@ fn geodetic_to_ecef_matches_pymap3d() {
     assert!(cases.len() >= 60);
     let mut max = 0.0_f64;
     for c in cases {
-        let p = geodetic_to_ecef(&Geodetic::from_degrees(f(c, "lat"), f(c, "lon"), f(c, "alt")));
+        let p = geodetic_to_ecef(&Geodetic::from_degrees(
+            f(c, "lat"),
+            f(c, "lon"),
+            f(c, "alt"),
+        ));
         let e = (p - Vector3::new(f(c, "x"), f(c, "y"), f(c, "z"))).amax();
         max = max.max(e);
     }
-    eprintln!("geodetic2ecef: {} cases, max |Δ| = {max:.3e} m", cases.len());
+    eprintln!(
+        "geodetic2ecef: {} cases, max |Δ| = {max:.3e} m",
+        cases.len()
+    );
     assert!(max < 1e-6, "max error {max} m");
 }
 
@@ -70,9 +77,16 @@ fn geodetic_to_enu_matches_pymap3d() {
     let cases = g["geodetic2enu"].as_array().unwrap();
     let mut max = 0.0_f64;
     for c in cases {
-        let frame =
-            EnuFrame::new(Geodetic::from_degrees(f(c, "lat0"), f(c, "lon0"), f(c, "alt0")));
-        let enu = frame.to_enu(&Geodetic::from_degrees(f(c, "lat"), f(c, "lon"), f(c, "alt")));
+        let frame = EnuFrame::new(Geodetic::from_degrees(
+            f(c, "lat0"),
+            f(c, "lon0"),
+            f(c, "alt0"),
+        ));
+        let enu = frame.to_enu(&Geodetic::from_degrees(
+            f(c, "lat"),
+            f(c, "lon"),
+            f(c, "alt"),
+        ));
         let e = (enu - Vector3::new(f(c, "e"), f(c, "n"), f(c, "u"))).amax();
         max = max.max(e);
     }
@@ -86,8 +100,11 @@ fn enu_to_geodetic_matches_pymap3d() {
     let cases = g["enu2geodetic"].as_array().unwrap();
     let (mut max_deg, mut max_alt) = (0.0_f64, 0.0_f64);
     for c in cases {
-        let frame =
-            EnuFrame::new(Geodetic::from_degrees(f(c, "lat0"), f(c, "lon0"), f(c, "alt0")));
+        let frame = EnuFrame::new(Geodetic::from_degrees(
+            f(c, "lat0"),
+            f(c, "lon0"),
+            f(c, "alt0"),
+        ));
         let r = frame.from_enu(&Vector3::new(f(c, "e"), f(c, "n"), f(c, "u")));
         max_deg = max_deg
             .max((r.lat_deg() - f(c, "lat")).abs())
@@ -98,7 +115,10 @@ fn enu_to_geodetic_matches_pymap3d() {
         "enu2geodetic: {} cases, max |Δ| = {max_deg:.3e} deg, {max_alt:.3e} m",
         cases.len()
     );
-    assert!(max_deg < 1e-10 && max_alt < 1e-6, "{max_deg} deg, {max_alt} m");
+    assert!(
+        max_deg < 1e-10 && max_alt < 1e-6,
+        "{max_deg} deg, {max_alt} m"
+    );
 }
 
 #[test]

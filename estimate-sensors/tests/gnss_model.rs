@@ -18,8 +18,7 @@ fn lever_arm_se2_jacobian_matches_central_differences() {
     for &(x, y, th) in &[(0.0, 0.0, 0.0), (3.0, -2.0, 1.2), (-1.0, 5.0, -2.9)] {
         let pose = SE2::new(x, y, th);
         let (h, j) = lever_arm_se2(&pose, &lever);
-        let expect = Vector2::new(x, y)
-            + nalgebra::Rotation2::new(th).matrix() * lever;
+        let expect = Vector2::new(x, y) + nalgebra::Rotation2::new(th).matrix() * lever;
         assert!((h - expect).amax() < 1e-12);
         let eps = 1e-6;
         for k in 0..3 {
@@ -28,7 +27,11 @@ fn lever_arm_se2_jacobian_matches_central_differences() {
             let (hp, _) = lever_arm_se2(&pose.plus(&d), &lever);
             let (hm, _) = lever_arm_se2(&pose.plus(&(-d)), &lever);
             let col = (hp - hm) / (2.0 * eps);
-            assert!((col - j.column(k)).amax() < 1e-8, "column {k}: {col} vs {}", j.column(k));
+            assert!(
+                (col - j.column(k)).amax() < 1e-8,
+                "column {k}: {col} vs {}",
+                j.column(k)
+            );
         }
     }
 }
@@ -39,7 +42,10 @@ fn lever_arm_se3_jacobian_matches_central_differences() {
     let poses = [
         SE3::default(),
         SE3::from_parts(SO3::from_rpy(0.3, -0.4, 2.0), Vector3::new(1.0, 2.0, -3.0)),
-        SE3::from_parts(SO3::from_rpy(-1.2, 0.9, -2.8), Vector3::new(-10.0, 0.5, 7.0)),
+        SE3::from_parts(
+            SO3::from_rpy(-1.2, 0.9, -2.8),
+            Vector3::new(-10.0, 0.5, 7.0),
+        ),
     ];
     for pose in poses {
         let (h, j) = lever_arm_se3(&pose, &lever);
@@ -62,7 +68,10 @@ fn datum_is_fixed_once_and_never_reset() {
     assert!(!d.is_set());
     let first = Geodetic::from_degrees(42.375812, -71.147394, 7.3);
     let msg = d.init_from_fix(first, 0.04).unwrap().unwrap();
-    assert!(msg.contains("42.375812") && msg.contains("first valid fix"), "{msg}");
+    assert!(
+        msg.contains("42.375812") && msg.contains("first valid fix"),
+        "{msg}"
+    );
     assert_eq!(d.source(), Some(DatumSource::FirstFix { stamp: 0.04 }));
     // Later fixes do not move it.
     let later = Geodetic::from_degrees(42.4, -71.1, 10.0);
@@ -137,7 +146,11 @@ fn gauss_markov_sampler_variance_and_autocorrelation_monte_carlo() {
     assert!((var_end / s2 - 1.0).abs() < 0.05, "var_end {var_end}");
     let rho1 = (-dt / 30.0_f64).exp();
     let rho_end = (-(steps as f64) * dt / 30.0).exp();
-    assert!((cov1 / (s2 * rho1) - 1.0).abs() < 0.05, "lag-1 {cov1} vs {}", s2 * rho1);
+    assert!(
+        (cov1 / (s2 * rho1) - 1.0).abs() < 0.05,
+        "lag-1 {cov1} vs {}",
+        s2 * rho1
+    );
     assert!(
         (cov_end / (s2 * rho_end) - 1.0).abs() < 0.05,
         "lag-{steps} {cov_end} vs {}",

@@ -88,7 +88,11 @@ impl Datum {
 
     /// Fix the datum from a fix if it is still unset; returns the log message when this call
     /// fixed it, `None` when it was already fixed (the normal case after the first fix).
-    pub fn init_from_fix(&mut self, origin: Geodetic, stamp: f64) -> Result<Option<String>, DatumError> {
+    pub fn init_from_fix(
+        &mut self,
+        origin: Geodetic,
+        stamp: f64,
+    ) -> Result<Option<String>, DatumError> {
         if self.is_set() {
             return Ok(None);
         }
@@ -116,7 +120,9 @@ impl Datum {
             let o = f.origin();
             let from = match s {
                 DatumSource::Config => "config".to_string(),
-                DatumSource::FirstFix { stamp } => format!("the first valid fix (t = {stamp:.3} s)"),
+                DatumSource::FirstFix { stamp } => {
+                    format!("the first valid fix (t = {stamp:.3} s)")
+                }
             };
             format!(
                 "gnss: ENU datum fixed at lat {:.9}°, lon {:.9}°, h {:.3} m (WGS-84) from {from}",

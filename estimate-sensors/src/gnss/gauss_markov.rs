@@ -162,7 +162,12 @@ pub fn autocorrelation(samples: &[f64], max_lag: usize) -> Vec<f64> {
     (0..=max_lag.min(n - 1))
         .map(|k| {
             if c0 > 0.0 {
-                x[..n - k].iter().zip(&x[k..]).map(|(a, b)| a * b).sum::<f64>() / c0
+                x[..n - k]
+                    .iter()
+                    .zip(&x[k..])
+                    .map(|(a, b)| a * b)
+                    .sum::<f64>()
+                    / c0
             } else {
                 0.0
             }
@@ -188,7 +193,12 @@ pub fn estimate_correlation_time(samples: &[f64], dt: f64) -> Result<f64, Correl
     let mut num = 0.0;
     let mut den = 0.0;
     for k in 1..=max_lag {
-        let r = x[..n - k].iter().zip(&x[k..]).map(|(a, b)| a * b).sum::<f64>() / c0;
+        let r = x[..n - k]
+            .iter()
+            .zip(&x[k..])
+            .map(|(a, b)| a * b)
+            .sum::<f64>()
+            / c0;
         if r <= 0.0 {
             // Fell past zero before 1/e was seen on a sampled lag (τ < Δt): use what we have.
             return if den < 0.0 {
