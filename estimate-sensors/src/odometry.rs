@@ -11,6 +11,7 @@ pub mod ackermann;
 pub mod calibration;
 pub mod diff_drive;
 pub mod exact_moments;
+pub mod plugin;
 pub mod skid_steer;
 
 use estimate_core::{BetweenResidual, BinaryFactor, Gaussian, Key};

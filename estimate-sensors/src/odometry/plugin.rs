@@ -1,0 +1,397 @@
+//! The odometry models as registered sensor plugins: `diff_drive_odometry`,
+//! `skid_steer_odometry` and `ackermann_odometry`.
+//!
+//! Each turns a reading payload on its channel ([`WheelReading`] for the wheel and track models,
+//! [`AckermannReading`] for Ackermann; a reading is the motion *since the previous reading on the
+//! channel*) into a between factor from the state of the previous reading to the state at the
+//! measurement's stamp (both through [`SensorContext::state_at`]), with the initial guess
+//! `X_{k-1} · Z` for the new state (from the estimator's current value of `X_{k-1}`, or from the
+//! sensor's own dead reckoning when the estimator has none). The first reading only anchors the
+//! chain: it creates its state (with the identity as initial guess if nobody gave one) and its
+//! increment, which covers an unknown interval, is dropped. A reading at the stamp of the
+//! previous one (same state) is dropped too.
+
+use estimate_core::{
+    BuildContext, ConfigError, Key, Measurement, Sensor, SensorConfig, SensorContext, SensorError,
+    SensorOutput, submit_plugin,
+};
+use estimate_manifold::{Erased, LieGroup, SE2};
+use serde::{Deserialize, Serialize};
+
+use super::ackermann::{Ackermann, AckermannReading};
+use super::diff_drive::{DiffDrive, Integration, WheelReading};
+use super::skid_steer::SkidSteer;
+use super::{
+    CovarianceMode, DEFAULT_FACTOR_FLOOR, OdometryError, OdometryFactor, WheelNoise,
+    default_factor_floor,
+};
+
+/// What the generic odometry sensor needs from a model.
+trait OdometryPluginModel: Send + 'static {
+    type Reading: core::any::Any + core::fmt::Debug;
+    fn between(&self, a: Key, b: Key, r: &Self::Reading) -> Result<OdometryFactor, OdometryError>;
+    fn predict(&self, prev: &SE2, r: &Self::Reading) -> SE2;
+}
+
+impl OdometryPluginModel for DiffDrive {
+    type Reading = WheelReading;
+    fn between(&self, a: Key, b: Key, r: &WheelReading) -> Result<OdometryFactor, OdometryError> {
+        self.between_factor(a, b, r)
+    }
+    fn predict(&self, prev: &SE2, r: &WheelReading) -> SE2 {
+        self.predict_state(prev, r)
+    }
+}
+
+impl OdometryPluginModel for SkidSteer {
+    type Reading = WheelReading;
+    fn between(&self, a: Key, b: Key, r: &WheelReading) -> Result<OdometryFactor, OdometryError> {
+        self.between_factor(a, b, r)
+    }
+    fn predict(&self, prev: &SE2, r: &WheelReading) -> SE2 {
+        self.predict_state(prev, r)
+    }
+}
+
+impl OdometryPluginModel for Ackermann {
+    type Reading = AckermannReading;
+    fn between(
+        &self,
+        a: Key,
+        b: Key,
+        r: &AckermannReading,
+    ) -> Result<OdometryFactor, OdometryError> {
+        self.between_factor(a, b, r)
+    }
+    fn predict(&self, prev: &SE2, r: &AckermannReading) -> SE2 {
+        self.predict_state(prev, r)
+    }
+}
+
+/// The runtime sensor shared by the odometry plugins.
+struct OdometrySensor<M> {
+    id: String,
+    channel: String,
+    model: M,
+    last: Option<Key>,
+    dead_reckoned: SE2,
+}
+
+impl<M: OdometryPluginModel> OdometrySensor<M> {
+    fn new(id: &str, channel: &Option<String>, model: M) -> Self {
+        Self {
+            id: id.to_owned(),
+            channel: channel.clone().unwrap_or_else(|| id.to_owned()),
+            model,
+            last: None,
+            dead_reckoned: SE2::identity(),
+        }
+    }
+}
+
+impl<M: OdometryPluginModel> Sensor for OdometrySensor<M> {
+    fn id(&self) -> &str {
+        &self.id
+    }
+
+    fn accepts(&self, m: &Measurement) -> bool {
+        m.channel == self.channel && m.payload.is::<M::Reading>()
+    }
+
+    fn process(
+        &mut self,
+        m: &Measurement,
+        ctx: &mut SensorContext<'_>,
+    ) -> Result<SensorOutput, SensorError> {
+        let reading = m.payload_as::<M::Reading>().ok_or_else(|| {
+            SensorError::data(
+                &m.origin,
+                format!(
+                    "sensor `{}` expects a {} payload, got {}",
+                    self.id,
+                    core::any::type_name::<M::Reading>(),
+                    m.payload.type_name()
+                ),
+            )
+        })?;
+        let key = ctx.state_at(m.stamp);
+        let mut out = SensorOutput::new();
+        match self.last {
+            None => {
+                if !ctx.current().contains(key) {
+                    out = out.with_initial(key, Box::new(Erased(SE2::identity())));
+                }
+                if let Ok(x) = ctx.current().get::<SE2, 3>(key) {
+                    self.dead_reckoned = *x;
+                }
+            }
+            Some(prev) if prev == key => return Ok(out),
+            Some(prev) => {
+                let factor = self
+                    .model
+                    .between(prev, key, reading)
+                    .map_err(|e| match e {
+                        OdometryError::NonFiniteReading { .. } => {
+                            SensorError::data(&m.origin, e.to_string())
+                        }
+                        other => SensorError::Failed(format!("sensor `{}`: {other}", self.id)),
+                    })?;
+                let base = ctx
+                    .current()
+                    .get::<SE2, 3>(prev)
+                    .copied()
+                    .unwrap_or(self.dead_reckoned);
+                let guess = self.model.predict(&base, reading);
+                self.dead_reckoned = self.model.predict(&self.dead_reckoned, reading);
+                out = out
+                    .with_factor(factor)
+                    .with_initial(key, Box::new(Erased(guess)));
+            }
+        }
+        self.last = Some(key);
+        Ok(out)
+    }
+}
+
+fn invalid(ctx: &BuildContext, e: &OdometryError) -> ConfigError {
+    match e {
+        OdometryError::NonPositiveParameter { name, value } => {
+            ctx.invalid(name, format!("a finite positive number, got {value}"))
+        }
+        OdometryError::InvalidNoise { name, value } => {
+            ctx.invalid(name, format!("a finite non-negative number, got {value}"))
+        }
+        other => ctx.invalid("", other.to_string()),
+    }
+}
+
+/// Config of the `diff_drive_odometry` sensor (differential drive, [`DiffDrive`]).
+///
+/// ```toml
+/// [[sensors]]
+/// type = "diff_drive_odometry"
+/// id = "wheels"
+/// wheel_base = 0.33
+/// covariance = "exact_moments"    # or "linearised"
+/// noise = { per_metre = 1e-4, floor = 1e-3 }
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiffDriveOdometryConfig {
+    /// Sensor id.
+    pub id: String,
+    /// Input channel of the [`WheelReading`] payloads (defaults to the id).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channel: Option<String>,
+    /// Wheel separation b (m).
+    pub wheel_base: f64,
+    /// `"exact_moments"` (default) or `"linearised"`.
+    #[serde(default)]
+    pub covariance: CovarianceMode,
+    /// `"midpoint"` (default) or `"euler"`.
+    #[serde(default)]
+    pub integration: Integration,
+    /// Noise of both wheels (unless overridden per wheel).
+    #[serde(default)]
+    pub noise: WheelNoise,
+    /// Noise of the right wheel, if different.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_right: Option<WheelNoise>,
+    /// Noise of the left wheel, if different.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_left: Option<WheelNoise>,
+    /// Standard deviation added to each component of the factor noise (m, rad).
+    #[serde(default = "default_factor_floor")]
+    pub factor_floor: f64,
+}
+
+impl DiffDriveOdometryConfig {
+    /// The model this config describes.
+    pub fn model(&self) -> Result<DiffDrive, OdometryError> {
+        let model = DiffDrive {
+            wheel_base: self.wheel_base,
+            noise_right: self.noise_right.unwrap_or(self.noise),
+            noise_left: self.noise_left.unwrap_or(self.noise),
+            integration: self.integration,
+            covariance: self.covariance,
+            factor_floor: self.factor_floor,
+        };
+        model.validate()?;
+        Ok(model)
+    }
+}
+
+#[typetag::serde(name = "diff_drive_odometry")]
+impl SensorConfig for DiffDriveOdometryConfig {
+    fn id(&self) -> &str {
+        &self.id
+    }
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Sensor>, ConfigError> {
+        let model = self.model().map_err(|e| invalid(ctx, &e))?;
+        Ok(Box::new(OdometrySensor::new(
+            &self.id,
+            &self.channel,
+            model,
+        )))
+    }
+    fn clone_box(&self) -> Box<dyn SensorConfig> {
+        Box::new(self.clone())
+    }
+}
+
+submit_plugin!(
+    sensor,
+    DiffDriveOdometryConfig,
+    "Differential-drive wheel odometry: between factors with exact-moments (Mirats Tur) or linearised covariance",
+    example = DiffDriveOdometryConfig {
+        id: "wheels".into(),
+        channel: None,
+        wheel_base: 0.33,
+        covariance: CovarianceMode::ExactMoments,
+        integration: Integration::Midpoint,
+        noise: WheelNoise {
+            per_metre: 1e-4,
+            floor: 1e-3
+        },
+        noise_right: None,
+        noise_left: None,
+        factor_floor: DEFAULT_FACTOR_FLOOR,
+    }
+);
+
+/// Config of the `skid_steer_odometry` sensor ([`SkidSteer`], Balakirsky et al. eq. 5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SkidSteerOdometryConfig {
+    /// Sensor id.
+    pub id: String,
+    /// Input channel of the [`WheelReading`] payloads (track displacements; defaults to the id).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channel: Option<String>,
+    /// Effective track separation ℓ (m).
+    pub track: f64,
+    /// Noise of both tracks (unless overridden per track).
+    #[serde(default)]
+    pub noise: WheelNoise,
+    /// Noise of the right track, if different.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_right: Option<WheelNoise>,
+    /// Noise of the left track, if different.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_left: Option<WheelNoise>,
+    /// Standard deviation added to each component of the factor noise (m, rad).
+    #[serde(default = "default_factor_floor")]
+    pub factor_floor: f64,
+}
+
+impl SkidSteerOdometryConfig {
+    /// The model this config describes.
+    pub fn model(&self) -> Result<SkidSteer, OdometryError> {
+        let model = SkidSteer {
+            track: self.track,
+            noise_right: self.noise_right.unwrap_or(self.noise),
+            noise_left: self.noise_left.unwrap_or(self.noise),
+            factor_floor: self.factor_floor,
+        };
+        model.validate()?;
+        Ok(model)
+    }
+}
+
+#[typetag::serde(name = "skid_steer_odometry")]
+impl SensorConfig for SkidSteerOdometryConfig {
+    fn id(&self) -> &str {
+        &self.id
+    }
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Sensor>, ConfigError> {
+        let model = self.model().map_err(|e| invalid(ctx, &e))?;
+        Ok(Box::new(OdometrySensor::new(
+            &self.id,
+            &self.channel,
+            model,
+        )))
+    }
+    fn clone_box(&self) -> Box<dyn SensorConfig> {
+        Box::new(self.clone())
+    }
+}
+
+submit_plugin!(
+    sensor,
+    SkidSteerOdometryConfig,
+    "Skid-steer (tracked) odometry from track displacements (Balakirsky eq. 5), linearised covariance",
+    example = SkidSteerOdometryConfig {
+        id: "tracks".into(),
+        channel: None,
+        track: 0.55,
+        noise: WheelNoise {
+            per_metre: 4e-4,
+            floor: 2e-3
+        },
+        noise_right: None,
+        noise_left: None,
+        factor_floor: DEFAULT_FACTOR_FLOOR,
+    }
+);
+
+/// Config of the `ackermann_odometry` sensor ([`Ackermann`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AckermannOdometryConfig {
+    /// Sensor id.
+    pub id: String,
+    /// Input channel of the [`AckermannReading`] payloads (defaults to the id).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channel: Option<String>,
+    /// Wheelbase L (m).
+    pub wheelbase: f64,
+    /// Standard deviation of the speed (m/s).
+    pub sigma_speed: f64,
+    /// Standard deviation of the steering angle (rad).
+    pub sigma_steering: f64,
+    /// Standard deviation added to each component of the factor noise (m, rad).
+    #[serde(default = "default_factor_floor")]
+    pub factor_floor: f64,
+}
+
+impl AckermannOdometryConfig {
+    /// The model this config describes.
+    pub fn model(&self) -> Result<Ackermann, OdometryError> {
+        let mut model = Ackermann::new(self.wheelbase, self.sigma_speed, self.sigma_steering)?;
+        model.factor_floor = self.factor_floor;
+        model.validate()?;
+        Ok(model)
+    }
+}
+
+#[typetag::serde(name = "ackermann_odometry")]
+impl SensorConfig for AckermannOdometryConfig {
+    fn id(&self) -> &str {
+        &self.id
+    }
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Sensor>, ConfigError> {
+        let model = self.model().map_err(|e| invalid(ctx, &e))?;
+        Ok(Box::new(OdometrySensor::new(
+            &self.id,
+            &self.channel,
+            model,
+        )))
+    }
+    fn clone_box(&self) -> Box<dyn SensorConfig> {
+        Box::new(self.clone())
+    }
+}
+
+submit_plugin!(
+    sensor,
+    AckermannOdometryConfig,
+    "Ackermann / bicycle odometry from speed and steering angle (exact arc), linearised covariance",
+    example = AckermannOdometryConfig {
+        id: "car".into(),
+        channel: None,
+        wheelbase: 2.7,
+        sigma_speed: 0.05,
+        sigma_steering: 0.01,
+        factor_floor: DEFAULT_FACTOR_FLOOR,
+    }
+);
