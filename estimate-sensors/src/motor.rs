@@ -1,8 +1,9 @@
 //! First-order motor model and its identification from a step response (Bakirci et al.,
 //! eqs. 16-17).
 //!
-//! For a step input `u` at `t = 0` the output (wheel speed) is `x(t) = G u (1 − e^{−t/τ})`
-//! (eq. 17, the step response of `G/(τ s + 1)`, eq. 16). [`identify_step_response`] fits `G` and
+//! The motor is the first-order system `G/(τ s + 1)`: with no input its output decays as
+//! `x(t) = x(0) e^{−t/τ}` (eq. 16), and for a step input `u` at `t = 0` from rest the output
+//! (wheel speed) is `x(t) = G u (1 − e^{−t/τ})` (eq. 17). [`identify_step_response`] fits `G` and
 //! `τ` by least squares: a log-linear initial guess (`G₀` from the settled tail,
 //! `ln(1 − x/(G₀u)) = −t/τ` fitted through the origin) refined by Gauss-Newton on `(G, τ)` with
 //! step halving.
@@ -62,6 +63,11 @@ impl FirstOrderMotor {
         } else {
             self.gain * u * (1.0 - (-t / self.tau).exp())
         }
+    }
+
+    /// Eq. 16: the free response at time `t ≥ 0` from the initial value `x0`.
+    pub fn free_response(&self, x0: f64, t: f64) -> f64 {
+        x0 * (-t.max(0.0) / self.tau).exp()
     }
 
     /// A noisy step response sampled at `times` (additive Gaussian noise of std `sigma`).

@@ -279,3 +279,54 @@ fn bad_parameters_are_typed_errors() {
             .is_err()
     );
 }
+
+/// Eqs. 1-3 decomposition `Σ + cov[ΔP] + C + Cᵀ` reproduces the propagated covariance in both
+/// modes (in linearised mode with the first-order world-frame cov[ΔP] = (F−I)Σ(F−I)ᵀ + GQGᵀ).
+#[test]
+fn covariance_decomposition_of_eqs_1_to_3() {
+    let prev = PoseWithCovariance {
+        mean: Vector3::new(0.3, 0.1, -0.7),
+        covariance: Matrix3::new(0.02, 0.005, 0.01, 0.005, 0.03, -0.02, 0.01, -0.02, 0.09),
+    };
+    let r = WheelReading::new(0.4, 0.3);
+    for base in models() {
+        let ex = base.with_covariance(CovarianceMode::ExactMoments);
+        let c = ex.cross_covariance(&prev, &r);
+        let m = ex.increment_moments(&r, prev.mean.z, prev.covariance[(2, 2)]);
+        let total = prev.covariance + m.covariance + c + c.transpose();
+        let p = ex.propagate_with_covariance(&prev, &r).unwrap();
+        assert!((total - p.covariance).norm() < 1e-14);
+        let lin = base.with_covariance(CovarianceMode::Linearised);
+        let f = lin.jacobian_pose(&prev.mean, &r);
+        let g = lin.jacobian_input(&prev.mean, &r);
+        let fm = f - Matrix3::identity();
+        let cov_dp =
+            fm * prev.covariance * fm.transpose() + g * lin.input_covariance(&r) * g.transpose();
+        let c = lin.cross_covariance(&prev, &r);
+        let total = prev.covariance + cov_dp + c + c.transpose();
+        let p = lin.propagate_with_covariance(&prev, &r).unwrap();
+        assert!((total - p.covariance).norm() < 1e-14);
+        // wheel speeds × dt
+        let gs = lin.jacobian_speeds(&prev.mean, &WheelReading::from_speeds(4.0, 3.0, 0.1), 0.1);
+        assert!((gs - g * 0.1).norm() < 1e-15);
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// The paper's eigen-decomposition route and the Stein closed form agree on random
+    /// covariances, headings and readings.
+    #[test]
+    fn cross_covariance_routes_agree(
+        r in -0.5f64..0.8, l in -0.5f64..0.8, th in -3.2f64..3.2,
+        a in proptest::array::uniform9(-0.6f64..0.6), midpoint in proptest::bool::ANY,
+    ) {
+        let a = Matrix3::from_row_slice(&a);
+        let cov = a * a.transpose() + Matrix3::identity() * 1e-4;
+        let model = if midpoint { models()[0] } else { models()[1] };
+        let step = model.wheel_step(&WheelReading::new(r, l));
+        let s = cross_covariance_stein(&step, th, &cov);
+        let e = cross_covariance_eigen(&step, th, &cov);
+        proptest::prop_assert!((s - e).norm() <= 1e-12 * (1.0 + s.norm()));
+    }
+}

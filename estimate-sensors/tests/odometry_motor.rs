@@ -39,6 +39,8 @@ fn exact_data_is_fitted_exactly() {
         .map(|&t| truth.step_response(-1.5, t))
         .collect();
     let fit = identify_step_response(&times, &x, -1.5).unwrap();
+    // Eq. 16: the free response decays by 1/e per time constant.
+    assert!((truth.free_response(2.0, 0.41) - 2.0 / std::f64::consts::E).abs() < 1e-12);
     assert!((fit.motor.gain - 1.08).abs() < 1e-8 && (fit.motor.tau - 0.41).abs() < 1e-8);
 }
 

@@ -182,7 +182,8 @@ impl DiffDrive {
         Vector3::new(prev.x + s * phi.cos(), prev.y + s * phi.sin(), prev.z + dth)
     }
 
-    /// ∂P_k/∂P_{k-1} (Bakirci et al., eq. 14).
+    /// ∂P_k/∂P_{k-1} (Bakirci et al., eq. 14; the paper's `dt` in that matrix is the distance
+    /// of the step, `s` here).
     pub fn jacobian_pose(&self, prev: &Pose2, reading: &WheelReading) -> Matrix3<f64> {
         let s = 0.5 * (reading.right + reading.left);
         let dth = (reading.right - reading.left) / self.wheel_base;
@@ -192,7 +193,8 @@ impl DiffDrive {
     }
 
     /// ∂P_k/∂(Δd_r, Δd_l) (Bakirci et al., eq. 15, with respect to the wheel displacements;
-    /// for wheel speeds multiply by `dt`).
+    /// the printed `dt/(2d)` is `s/(2b)` and the garbled `1/a` of the last row is `1/b`; for
+    /// wheel speeds see [`Self::jacobian_speeds`]).
     pub fn jacobian_input(&self, prev: &Pose2, reading: &WheelReading) -> Matrix3x2<f64> {
         let b = self.wheel_base;
         let c = self.integration.heading_fraction();
@@ -208,6 +210,12 @@ impl DiffDrive {
             1.0 / b,
             -1.0 / b,
         )
+    }
+
+    /// ∂P_k/∂(v_r, v_l) for a reading made of wheel speeds held over `dt`
+    /// ([`WheelReading::from_speeds`]): `dt ·` [`Self::jacobian_input`].
+    pub fn jacobian_speeds(&self, prev: &Pose2, reading: &WheelReading, dt: f64) -> Matrix3x2<f64> {
+        self.jacobian_input(prev, reading) * dt
     }
 
     /// Exact moments of the increment in the world frame when the previous heading is
@@ -233,8 +241,10 @@ impl DiffDrive {
         }
     }
 
-    /// The cross-covariance cov[P_{k-1}, ΔP_k] (Stein form; zero in linearised mode, where the
-    /// dependence on P_{k-1} is carried by `F` instead).
+    /// The cross-covariance cov[P_{k-1}, ΔP_k]: exact (Stein form) in exact mode; to first order
+    /// `Σ (F − I)ᵀ` in linearised mode (ΔP = f(P) − P), so that in both modes
+    /// `cov[P_k] = Σ + cov[ΔP] + C + Cᵀ` (Mirats Tur eqs. 1-3) reproduces
+    /// [`Self::propagate_with_covariance`].
     pub fn cross_covariance(
         &self,
         prev: &PoseWithCovariance,
@@ -246,7 +256,10 @@ impl DiffDrive {
                 prev.mean.z,
                 &prev.covariance,
             ),
-            CovarianceMode::Linearised => Matrix3::zeros(),
+            CovarianceMode::Linearised => {
+                let f = self.jacobian_pose(&prev.mean, reading);
+                prev.covariance * (f - Matrix3::identity()).transpose()
+            }
         }
     }
 
