@@ -9,13 +9,17 @@
 //! as a first-order Gauss-Markov process in [`gauss_markov`].
 
 pub mod datum;
+pub mod factor;
 pub mod gauss_markov;
+pub mod plugin;
 
 pub use datum::{Datum, DatumError, DatumSource};
+pub use factor::{AntennaPose, GnssGaussMarkovResidual, GnssPositionResidual};
 pub use gauss_markov::{
     CorrelationTimeError, GaussMarkov, GaussMarkovSampler, estimate_correlation_time,
     estimate_correlation_time_ar1,
 };
+pub use plugin::{GnssConfig, GnssSensor};
 
 use estimate_manifold::{SE2, SE3};
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x6, Vector2, Vector3};

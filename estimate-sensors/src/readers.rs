@@ -10,6 +10,7 @@ pub mod csv;
 pub mod gps_files;
 pub mod kitti;
 pub mod odometry_pose;
+pub mod sources;
 
 pub use odometry_pose::OdometryPose;
 

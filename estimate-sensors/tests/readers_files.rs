@@ -120,6 +120,7 @@ fn csv_pose_and_enu_columns() {
             delimiter: ';',
             comment: Some('#'),
             on_error: OnError::Fail,
+            header: None,
         },
     )
     .unwrap();

@@ -26,6 +26,9 @@ pub struct CsvOptions {
     pub comment: Option<char>,
     /// What to do with a malformed row.
     pub on_error: OnError,
+    /// Column names for a file without a header row (e.g. Victoria Park `aa3_gpsx.csv`, whose
+    /// only header is a `#` comment); `None` (default): the first row is the header.
+    pub header: Option<Vec<String>>,
 }
 
 impl Default for CsvOptions {
@@ -34,6 +37,7 @@ impl Default for CsvOptions {
             delimiter: ',',
             comment: None,
             on_error: OnError::Fail,
+            header: None,
         }
     }
 }
@@ -92,7 +96,7 @@ impl CsvTable {
             b.comment(Some(ascii_byte(c, "comment", file)?));
         }
         let mut reader = b.from_reader(text.as_bytes());
-        let mut header: Option<Vec<String>> = None;
+        let mut header: Option<Vec<String>> = options.header.clone();
         let mut rows = Vec::new();
         let mut skipped = Vec::new();
         for rec in reader.records() {

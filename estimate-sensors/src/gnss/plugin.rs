@@ -1,0 +1,433 @@
+//! The `gnss` sensor plugin: GNSS fixes ([`GnssFix`], WGS-84) or local positions
+//! ([`PositionEnu`]) → position factors on the state at the fix's stamp.
+//!
+//! ```toml
+//! [[sensors]]
+//! type = "gnss"
+//! id = "dgps"
+//! channel = "gps"                                   # default: the id
+//! noise = { kind = "gauss_markov", sigma = 0.4, tau = 30.0 }   # or { kind = "white", sigma = 0.9 }
+//! lever_arm = [0.0, 0.0, 0.5]                       # antenna in the body frame [m]
+//! datum = { lat = 42.375812, lon = -71.147395, alt = 7.3 }     # optional [deg, deg, m]
+//! gate = { chi2 = 11.34 }                           # optional
+//! state = "se2"                                     # or "se3"
+//! ```
+//!
+//! - Datum: from config, else the first valid fix (reported once on stderr); see [`Datum`].
+//! - Covariance: the fix's own when it reports one (`use_reported_covariance`, default true),
+//!   else `diag(σ², σ², σ_up²)` (`sigma_up` defaults to `2σ`). With `state = "se2"` only east
+//!   and north are used.
+//! - `white`: one unary [`GnssPositionResidual`] factor per fix.
+//! - `gauss_markov`: the first fix gives a unary factor of variance σ², every later fix a binary
+//!   [`GnssGaussMarkovResidual`] factor with its predecessor, of variance `σ² (1 − ρ²)`,
+//!   `ρ = e^{−Δt/τ}` — the exact whitening of first-order Gauss-Markov errors (see
+//!   [`super::factor`]). The config sigmas apply (a reported covariance is ignored, since the
+//!   process is stationary by assumption).
+//! - Gate: when the estimator already has the state, a fix whose `rᵀ C⁻¹ r` (`r = h(X̂) − z`,
+//!   measurement covariance only: the context exposes no state covariance) exceeds `chi2` is
+//!   dropped; the Gauss-Markov chain then links the next fix to the last accepted one.
+//! - Initial guess for a new state: antenna position minus the rotated lever arm, with the
+//!   heading of the newest estimated state (0 if none).
+
+use estimate_core::{
+    BinaryFactor, BuildContext, ConfigError, Factor, Gaussian, Key, Measurement, Sensor,
+    SensorConfig, SensorContext, SensorError, SensorOutput, UnaryFactor, submit_plugin,
+};
+use estimate_manifold::{Erased, LieGroup, SE2, SE3, SO3};
+use nalgebra::{DMatrix, Matrix3, SMatrix, SVector, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::factor::{AntennaPose, GnssGaussMarkovResidual, GnssPositionResidual};
+use super::{Datum, DatumSource, GaussMarkov, GnssFix, PositionEnu};
+use crate::geodesy::Geodetic;
+
+/// The noise model of a GNSS sensor.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GnssNoiseKind {
+    /// Independent errors from fix to fix.
+    #[default]
+    White,
+    /// First-order Gauss-Markov (coloured) errors with correlation time `tau`.
+    GaussMarkov,
+}
+
+/// `noise = { kind, sigma, tau, sigma_up }`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GnssNoiseConfig {
+    /// `"white"` or `"gauss_markov"`.
+    pub kind: GnssNoiseKind,
+    /// Horizontal standard deviation σ [m].
+    pub sigma: f64,
+    /// Correlation time τ [s] (required for `gauss_markov`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tau: Option<f64>,
+    /// Vertical standard deviation [m] (default 2σ).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_up: Option<f64>,
+}
+
+/// `datum = { lat, lon, alt }` in degrees and metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatumConfig {
+    /// Latitude [deg].
+    pub lat: f64,
+    /// Longitude [deg].
+    pub lon: f64,
+    /// Ellipsoidal height [m].
+    #[serde(default)]
+    pub alt: f64,
+}
+
+/// `gate = { chi2 }`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GateConfig {
+    /// Threshold on the squared Mahalanobis distance (e.g. 11.34 = χ²₃ at 99 %).
+    pub chi2: f64,
+}
+
+/// The state type the factors are written on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GnssStateKind {
+    /// Planar SE(2) states; east/north are used.
+    #[default]
+    Se2,
+    /// SE(3) states; east/north/up are used.
+    Se3,
+}
+
+fn default_true() -> bool {
+    true
+}
+
+/// Config of the `gnss` sensor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GnssConfig {
+    /// Sensor id.
+    pub id: String,
+    /// Input channel (defaults to the id).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channel: Option<String>,
+    /// Noise model.
+    pub noise: GnssNoiseConfig,
+    /// Antenna position in the body frame [m].
+    #[serde(default)]
+    pub lever_arm: [f64; 3],
+    /// ENU datum; default: the first valid fix.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub datum: Option<DatumConfig>,
+    /// Innovation gate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gate: Option<GateConfig>,
+    /// `"se2"` (default) or `"se3"`.
+    #[serde(default)]
+    pub state: GnssStateKind,
+    /// Use a fix's reported covariance when it has one (white noise only).
+    #[serde(default = "default_true")]
+    pub use_reported_covariance: bool,
+}
+
+impl GnssConfig {
+    fn validate(&self, ctx: &BuildContext) -> Result<(), ConfigError> {
+        let n = &self.noise;
+        if !(n.sigma.is_finite() && n.sigma > 0.0) {
+            return Err(ctx.invalid(
+                "noise.sigma",
+                format!("a finite positive number, got {}", n.sigma),
+            ));
+        }
+        if let Some(s) = n.sigma_up {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(ctx.invalid(
+                    "noise.sigma_up",
+                    format!("a finite positive number, got {s}"),
+                ));
+            }
+        }
+        match (n.kind, n.tau) {
+            (GnssNoiseKind::GaussMarkov, Some(t)) if t.is_finite() && t > 0.0 => {}
+            (GnssNoiseKind::GaussMarkov, t) => {
+                return Err(ctx.invalid("noise.tau", format!("a finite positive correlation time [s] for kind = \"gauss_markov\", got {t:?}")));
+            }
+            _ => {}
+        }
+        if self.lever_arm.iter().any(|v| !v.is_finite()) {
+            return Err(ctx.invalid("lever_arm", "three finite numbers [m]"));
+        }
+        if let Some(g) = self.gate {
+            if !(g.chi2.is_finite() && g.chi2 > 0.0) {
+                return Err(ctx.invalid(
+                    "gate.chi2",
+                    format!("a finite positive threshold, got {}", g.chi2),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct LastFix {
+    key: Key,
+    stamp: f64,
+    z: Vector3<f64>,
+}
+
+/// The runtime `gnss` sensor.
+#[derive(Debug)]
+pub struct GnssSensor {
+    config: GnssConfig,
+    channel: String,
+    datum: Datum,
+    last: Option<LastFix>,
+    rejected: usize,
+}
+
+impl GnssSensor {
+    /// The sensor for a config (validated by [`SensorConfig::build`]).
+    pub fn new(config: GnssConfig, datum: Datum) -> Self {
+        let channel = config.channel.clone().unwrap_or_else(|| config.id.clone());
+        Self {
+            config,
+            channel,
+            datum,
+            last: None,
+            rejected: 0,
+        }
+    }
+
+    /// The datum in force (unset until the first fix when not configured).
+    pub fn datum(&self) -> &Datum {
+        &self.datum
+    }
+
+    /// How many fixes the gate has rejected.
+    pub fn rejected(&self) -> usize {
+        self.rejected
+    }
+
+    fn config_covariance(&self) -> Matrix3<f64> {
+        let s = self.config.noise.sigma;
+        let u = self.config.noise.sigma_up.unwrap_or(2.0 * s);
+        Matrix3::from_diagonal(&Vector3::new(s * s, s * s, u * u))
+    }
+
+    /// ENU position and covariance of a measurement.
+    fn measurement(
+        &mut self,
+        m: &Measurement,
+    ) -> Result<(Vector3<f64>, Option<Matrix3<f64>>), SensorError> {
+        if let Some(fix) = m.payload_as::<GnssFix>() {
+            if !fix.is_valid() {
+                return Err(SensorError::data(
+                    &m.origin,
+                    format!("invalid GNSS fix lat {} lon {}", fix.lat, fix.lon),
+                ));
+            }
+            if !self.datum.is_set() {
+                let g = fix.geodetic();
+                let origin = if fix.has_alt() {
+                    g
+                } else {
+                    Geodetic::new(g.lat, g.lon, 0.0)
+                };
+                if let Some(msg) = self
+                    .datum
+                    .init_from_fix(origin, m.stamp)
+                    .map_err(|e| SensorError::Failed(format!("sensor `{}`: {e}", self.config.id)))?
+                {
+                    eprintln!("{msg} (sensor `{}`, {})", self.config.id, m.origin);
+                }
+            }
+            let Some(frame) = self.datum.frame() else {
+                return Err(SensorError::Failed(format!(
+                    "sensor `{}`: datum not set",
+                    self.config.id
+                )));
+            };
+            let mut g = fix.geodetic();
+            if !fix.has_alt() {
+                g.alt = frame.origin().alt;
+            }
+            return Ok((frame.to_enu(&g), fix.covariance_matrix()));
+        }
+        if let Some(p) = m.payload_as::<PositionEnu>() {
+            if p.enu.iter().any(|v| !v.is_finite()) {
+                return Err(SensorError::data(&m.origin, "non-finite ENU position"));
+            }
+            return Ok((p.enu, p.covariance));
+        }
+        Err(SensorError::data(
+            &m.origin,
+            format!(
+                "sensor `{}` expects a GnssFix or PositionEnu payload, got {}",
+                self.config.id,
+                m.payload.type_name()
+            ),
+        ))
+    }
+
+    fn factors<X, const D: usize, const M: usize>(
+        &mut self,
+        key: Key,
+        stamp: f64,
+        z3: Vector3<f64>,
+        cov3: Matrix3<f64>,
+        ctx: &SensorContext<'_>,
+        guess: impl Fn(&SVector<f64, M>, &SVector<f64, M>) -> X,
+    ) -> Result<SensorOutput, SensorError>
+    where
+        X: AntennaPose<D, M> + LieGroup<D> + core::fmt::Debug,
+    {
+        let z: SVector<f64, M> = z3.fixed_rows::<M>(0).into_owned();
+        let lever: SVector<f64, M> = Vector3::from(self.config.lever_arm)
+            .fixed_rows::<M>(0)
+            .into_owned();
+        let cov: SMatrix<f64, M, M> = cov3.fixed_view::<M, M>(0, 0).into_owned();
+        let failed = |e: &dyn std::fmt::Display| {
+            SensorError::Failed(format!("sensor `{}`: {e}", self.config.id))
+        };
+        // Gate on the current estimate, when there is one.
+        if let (Some(g), Ok(x)) = (self.config.gate, ctx.current().get::<X, D>(key)) {
+            let r = x.antenna(&lever).0 - z;
+            let d2 = cov.try_inverse().map(|ci| (r.transpose() * ci * r)[(0, 0)]);
+            if d2.is_some_and(|d2| d2 > g.chi2) {
+                self.rejected += 1;
+                return Ok(SensorOutput::new());
+            }
+        }
+        let mut out = SensorOutput::new();
+        let previous = self.last.filter(|l| l.key != key);
+        let factor: Box<dyn Factor> = match (self.config.noise.kind, previous) {
+            (GnssNoiseKind::GaussMarkov, Some(prev)) => {
+                let gm = GaussMarkov::new(1.0, self.config.noise.tau.unwrap_or(0.0));
+                let rho = gm.rho(stamp - prev.stamp);
+                let scale = 1.0 - rho * rho;
+                if scale < 1e-12 {
+                    return Ok(out);
+                }
+                let c = DMatrix::from_column_slice(M, M, (cov * scale).as_slice());
+                let noise = Gaussian::from_covariance(c).map_err(|e| failed(&e))?;
+                let zp: SVector<f64, M> = prev.z.fixed_rows::<M>(0).into_owned();
+                let residual = GnssGaussMarkovResidual::<X, D, M>::new(zp, z, lever, rho);
+                Box::new(
+                    BinaryFactor::new(residual, prev.key, key, Box::new(noise))
+                        .map_err(|e| failed(&e))?,
+                )
+            }
+            _ => {
+                let c = DMatrix::from_column_slice(M, M, cov.as_slice());
+                let noise = Gaussian::from_covariance(c).map_err(|e| failed(&e))?;
+                let residual = GnssPositionResidual::<X, D, M>::new(z, lever);
+                Box::new(UnaryFactor::new(residual, key, Box::new(noise)).map_err(|e| failed(&e))?)
+            }
+        };
+        out.factors.push(factor);
+        if !ctx.current().contains(key) {
+            out = out.with_initial(key, Box::new(Erased(guess(&z, &lever))));
+        }
+        self.last = Some(LastFix { key, stamp, z: z3 });
+        Ok(out)
+    }
+}
+
+impl Sensor for GnssSensor {
+    fn id(&self) -> &str {
+        &self.config.id
+    }
+
+    fn accepts(&self, m: &Measurement) -> bool {
+        m.channel == self.channel && (m.payload.is::<GnssFix>() || m.payload.is::<PositionEnu>())
+    }
+
+    fn process(
+        &mut self,
+        m: &Measurement,
+        ctx: &mut SensorContext<'_>,
+    ) -> Result<SensorOutput, SensorError> {
+        let (z, reported) = self.measurement(m)?;
+        let cov = match (self.config.noise.kind, reported) {
+            (GnssNoiseKind::White, Some(c)) if self.config.use_reported_covariance => c,
+            _ => self.config_covariance(),
+        };
+        let key = ctx.state_at(m.stamp);
+        // Heading of the newest estimated state, for the initial guess.
+        let latest = ctx.latest_state().map(|(_, k)| k);
+        match self.config.state {
+            GnssStateKind::Se2 => {
+                let heading = latest
+                    .and_then(|k| ctx.current().get::<SE2, 3>(k).ok())
+                    .map_or(0.0, SE2::theta);
+                self.factors::<SE2, 3, 2>(key, m.stamp, z, cov, ctx, |z, l| {
+                    let r = nalgebra::Rotation2::new(heading);
+                    let t: Vector2<f64> = z - r * l;
+                    SE2::new(t.x, t.y, heading)
+                })
+            }
+            GnssStateKind::Se3 => {
+                let rot = latest
+                    .and_then(|k| ctx.current().get::<SE3, 6>(k).ok())
+                    .map_or_else(SO3::identity, SE3::rotation);
+                self.factors::<SE3, 6, 3>(key, m.stamp, z, cov, ctx, |z, l| {
+                    SE3::from_parts(rot, z - rot.matrix() * l)
+                })
+            }
+        }
+    }
+}
+
+#[typetag::serde(name = "gnss")]
+impl SensorConfig for GnssConfig {
+    fn id(&self) -> &str {
+        &self.id
+    }
+
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Sensor>, ConfigError> {
+        self.validate(ctx)?;
+        let datum = match self.datum {
+            Some(d) => {
+                let mut datum = Datum::unset();
+                let msg = datum
+                    .set(
+                        Geodetic::from_degrees(d.lat, d.lon, d.alt),
+                        DatumSource::Config,
+                    )
+                    .map_err(|e| ctx.invalid("datum", format!("a valid WGS-84 position ({e})")))?;
+                eprintln!("{msg} (sensor `{}`)", self.id);
+                datum
+            }
+            None => Datum::unset(),
+        };
+        Ok(Box::new(GnssSensor::new(self.clone(), datum)))
+    }
+
+    fn clone_box(&self) -> Box<dyn SensorConfig> {
+        Box::new(self.clone())
+    }
+}
+
+submit_plugin!(
+    sensor,
+    GnssConfig,
+    "GNSS/DGPS position in a local ENU frame (WGS-84 datum, lever arm, white or Gauss-Markov noise, chi2 gate)",
+    example = GnssConfig {
+        id: "dgps".into(),
+        channel: Some("gps".into()),
+        noise: GnssNoiseConfig {
+            kind: GnssNoiseKind::GaussMarkov,
+            sigma: 0.4,
+            tau: Some(30.0),
+            sigma_up: None,
+        },
+        lever_arm: [0.0, 0.0, 0.5],
+        datum: None,
+        gate: Some(GateConfig { chi2: 11.34 }),
+        state: GnssStateKind::Se2,
+        use_reported_covariance: true,
+    }
+);
