@@ -330,3 +330,27 @@ proptest::proptest! {
         proptest::prop_assert!((s - e).norm() <= 1e-12 * (1.0 + s.norm()));
     }
 }
+
+#[test]
+fn sampled_trajectory_dead_reckons_back_to_the_truth() {
+    let model = models()[0];
+    let exact = model.with_noise(WheelNoise::new(0.0, 0.0).unwrap());
+    let truth: Vec<Vector3<f64>> = (0..50)
+        .scan(Vector3::new(0.0, 0.0, 0.0), |p, k| {
+            let r = WheelReading::new(0.1 + 0.02 * (k as f64 * 0.3).sin(), 0.1);
+            let out = *p;
+            *p = exact.propagate(p, &r);
+            Some(out)
+        })
+        .collect();
+    let mut rng = StdRng::seed_from_u64(8);
+    let clean = exact.sample_trajectory(&truth, &mut rng);
+    assert_eq!(clean.len(), truth.len() - 1);
+    let end = clean.iter().fold(truth[0], |p, r| exact.propagate(&p, r));
+    assert!((end - truth[truth.len() - 1]).norm() < 1e-9);
+    // Seeded: the same seed gives the same noisy readings.
+    let a = model.sample_trajectory(&truth, &mut StdRng::seed_from_u64(9));
+    let b = model.sample_trajectory(&truth, &mut StdRng::seed_from_u64(9));
+    assert_eq!(a, b);
+    assert_ne!(a, clean);
+}

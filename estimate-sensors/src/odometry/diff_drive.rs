@@ -330,6 +330,19 @@ impl DiffDrive {
         self.sample_reading(&self.reading_between(truth_prev, truth_next), rng)
     }
 
+    /// Noisy readings for every step of a ground-truth trajectory (`truth.len() − 1` readings,
+    /// reading `k` for the motion `truth[k] → truth[k+1]`).
+    pub fn sample_trajectory<R: rand::Rng + ?Sized>(
+        &self,
+        truth: &[Pose2],
+        rng: &mut R,
+    ) -> Vec<WheelReading> {
+        truth
+            .windows(2)
+            .map(|w| self.sample_increment(&w[0], &w[1], rng))
+            .collect()
+    }
+
     /// The between factor `X_{k-1} → X_k` for a reading: measurement = the increment, noise =
     /// [`Self::increment_covariance`] mapped to the tangent space at the measurement.
     pub fn between_factor(
