@@ -141,6 +141,27 @@ impl InsErrorModel {
         Ok(InsPose { position, attitude })
     }
 
+    /// Runs eqs. 1-4 along a whole ground-truth trajectory sampled every `dt` seconds, starting
+    /// from the true first pose: the simulated INS output, one pose per truth pose.
+    pub fn simulate<R: rand::Rng + ?Sized>(
+        &self,
+        truth: &[InsPose],
+        dt: f64,
+        rng: &mut R,
+    ) -> Result<Vec<InsPose>, OdometryError> {
+        let Some(first) = truth.first() else {
+            return Ok(Vec::new());
+        };
+        let mut out = Vec::with_capacity(truth.len());
+        out.push(*first);
+        let mut est = *first;
+        for w in truth.windows(2) {
+            est = self.step(&est, &w[0], &w[1], dt, rng)?;
+            out.push(est);
+        }
+        Ok(out)
+    }
+
     /// Exact mean and covariance (order `x, y, z, roll, pitch, yaw`) of [`Self::step`] from a
     /// known previous estimate.
     pub fn step_moments(

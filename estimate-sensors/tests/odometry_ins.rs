@@ -92,3 +92,42 @@ fn biased_rate_factor_drifts_the_heading() {
     assert!((est.attitude.z - truth.attitude.z - 0.05).abs() < 1e-9);
     assert!(InsErrorModel::rates(&truth, &truth, 0.0).is_err());
 }
+
+#[test]
+fn noise_free_simulation_reproduces_a_planar_truth() {
+    let model = InsErrorModel {
+        rate_noise: MultiplicativeNoise {
+            mean: 1.0,
+            sigma: 0.0,
+        },
+        distance_noise: MultiplicativeNoise {
+            mean: 1.0,
+            sigma: 0.0,
+        },
+    };
+    // A straight climb: constant yaw and pitch, so eq. 4 is exact.
+    let dir = Vector3::new(
+        0.3f64.cos() * 0.1f64.cos(),
+        0.3f64.sin() * 0.1f64.cos(),
+        0.1f64.sin(),
+    );
+    let truth: Vec<InsPose> = (0..20)
+        .map(|k| InsPose {
+            position: dir * (0.5 * k as f64),
+            attitude: Vector3::new(0.0, 0.1, 0.3),
+        })
+        .collect();
+    let sim = model
+        .simulate(&truth, 0.1, &mut StdRng::seed_from_u64(42))
+        .unwrap();
+    assert_eq!(sim.len(), truth.len());
+    for (a, b) in sim.iter().zip(&truth) {
+        assert!((a.position - b.position).norm() < 1e-12);
+    }
+    assert!(
+        model
+            .simulate(&[], 0.1, &mut StdRng::seed_from_u64(1))
+            .unwrap()
+            .is_empty()
+    );
+}

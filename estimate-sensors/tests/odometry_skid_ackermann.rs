@@ -242,3 +242,24 @@ fn invalid_inputs_are_errors() {
             .is_err()
     );
 }
+
+#[test]
+fn ackermann_sampled_trajectory_round_trips() {
+    let m = Ackermann::new(2.5, 0.0, 0.0).unwrap();
+    let mut truth = vec![Vector3::new(0.0, 0.0, 0.0)];
+    let stamps: Vec<f64> = (0..30).map(|k| 0.1 * k as f64).collect();
+    for k in 1..30 {
+        let r = AckermannReading {
+            speed: 4.0,
+            steering: 0.2 * (0.2 * k as f64).sin(),
+            dt: 0.1,
+        };
+        let next = m.propagate(truth.last().unwrap(), &r);
+        truth.push(next);
+    }
+    let mut rng = StdRng::seed_from_u64(14);
+    let readings = m.sample_trajectory(&truth, &stamps, &mut rng).unwrap();
+    let end = readings.iter().fold(truth[0], |p, r| m.propagate(&p, r));
+    assert!((end - truth[29]).norm() < 1e-9);
+    assert!(m.sample_trajectory(&truth, &stamps[1..], &mut rng).is_err());
+}

@@ -231,6 +231,28 @@ impl Ackermann {
         Ok(self.sample_reading(&self.reading_between(truth_prev, truth_next, dt)?, rng))
     }
 
+    /// Noisy readings for every step of a stamped ground-truth trajectory (`stamps[k]` is the
+    /// time of `truth[k]`; stamps must increase).
+    pub fn sample_trajectory<R: rand::Rng + ?Sized>(
+        &self,
+        truth: &[Pose2],
+        stamps: &[f64],
+        rng: &mut R,
+    ) -> Result<Vec<AckermannReading>, OdometryError> {
+        if truth.len() != stamps.len() {
+            return Err(OdometryError::Degenerate(format!(
+                "{} poses for {} stamps",
+                truth.len(),
+                stamps.len()
+            )));
+        }
+        truth
+            .windows(2)
+            .zip(stamps.windows(2))
+            .map(|(p, t)| self.sample_increment(&p[0], &p[1], t[1] - t[0], rng))
+            .collect()
+    }
+
     /// The between factor `X_{k-1} → X_k` for a reading (first-order increment covariance
     /// mapped to the tangent space at the measurement).
     pub fn between_factor(
