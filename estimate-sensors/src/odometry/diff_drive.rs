@@ -264,7 +264,7 @@ impl DiffDrive {
     }
 
     /// The new pose and its covariance. Exact mode: Mirats Tur & Albores Borja eqs. 1-3 with
-    /// E[ΔP] of eq. 28 (so the mean is `P_{k-1} + E[ΔP]`, slightly shorter than the nominal step
+    /// `E[ΔP]` of eq. 28 (so the mean is `P_{k-1} + E[ΔP]`, slightly shorter than the nominal step
     /// when the heading is uncertain). Linearised mode: `f(P_{k-1})` and `F Σ Fᵀ + G Q Gᵀ`.
     pub fn propagate_with_covariance(
         &self,

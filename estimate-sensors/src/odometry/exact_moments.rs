@@ -43,11 +43,11 @@ pub struct WheelStep {
 /// First and second moments of the increment ΔP = (Δx, Δy, Δθ) in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IncrementMoments {
-    /// E[ΔP] (paper eq. 28).
+    /// `E[ΔP]` (paper eq. 28).
     pub mean: Vector3<f64>,
-    /// E[ΔP ΔPᵀ] (paper eq. 2).
+    /// `E[ΔP ΔPᵀ]` (paper eq. 2).
     pub second: Matrix3<f64>,
-    /// cov[ΔP] = E[ΔP ΔPᵀ] − E[ΔP] E[ΔP]ᵀ (paper eq. 1).
+    /// `cov[ΔP] = E[ΔP ΔPᵀ] − E[ΔP] E[ΔP]ᵀ` (paper eq. 1).
     pub covariance: Matrix3<f64>,
 }
 
