@@ -9,3 +9,13 @@
 //! models produce without knowing which sensor made them.
 //!
 //! Status: the models arrive with the project's sensors issue; this crate is empty until then.
+
+pub mod geodesy;
+pub mod gnss;
+pub mod ins;
+pub mod laser;
+pub mod motion;
+pub mod motor;
+pub mod nmea;
+pub mod odometry;
+pub mod readers;
