@@ -9,6 +9,10 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod eval;
+pub mod optimize;
+pub mod plugins;
+
 /// The exit code for a failed estimation (did not converge, diverged, ...).
 pub const EXIT_FAILED: u8 = 1;
 /// The exit code for bad input: config, files or arguments.
@@ -140,10 +144,33 @@ impl CliError {
 fn dispatch(command: Command) -> Result<(), CliError> {
     match command {
         Command::Run { .. } => Err(CliError::not_yet_available("run")),
-        Command::Plugins { .. } => Err(CliError::not_yet_available("plugins")),
-        Command::Optimize { .. } => Err(CliError::not_yet_available("optimize")),
-        Command::Eval { .. } => Err(CliError::not_yet_available("eval")),
-        Command::EvalRelations { .. } => Err(CliError::not_yet_available("eval-relations")),
+        Command::Plugins { json } => plugins::run(json),
+        Command::Optimize {
+            graph,
+            solver,
+            robust,
+            init,
+            out,
+            json,
+        } => optimize::run(&optimize::Args {
+            graph: &graph,
+            solver: &solver,
+            robust: robust.as_deref(),
+            init: init.as_deref(),
+            out: out.as_deref(),
+            json,
+        }),
+        Command::Eval {
+            reference,
+            estimate,
+            align,
+            json,
+        } => eval::run(&reference, &estimate, &align, json),
+        Command::EvalRelations {
+            relations,
+            estimate,
+            json,
+        } => eval::relations(&relations, &estimate, json),
         Command::Simulate { .. } => Err(CliError::not_yet_available("simulate")),
     }
 }

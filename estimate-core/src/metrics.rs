@@ -13,12 +13,14 @@ pub mod association;
 pub mod ate;
 pub mod chi2;
 pub mod nees;
+pub mod relations;
 pub mod rpe;
 
 pub use align::{Alignment, Similarity, align_positions, umeyama, umeyama_planar};
 pub use association::{Association, associate};
 pub use ate::{Ate, ate};
 pub use nees::{Nees, NeesDof, nees, nees_bounds};
+pub use relations::{Relation, RelationsSummary, parse_relations, read_relations, relation_errors};
 pub use rpe::{Delta, Rpe, id_pairs, rpe};
 
 use estimate_manifold::{LieGroup, SE3};
