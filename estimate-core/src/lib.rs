@@ -16,6 +16,7 @@ mod measurement;
 pub mod metrics;
 mod noise;
 pub mod output;
+pub mod outputs;
 mod pipeline;
 mod plugin;
 mod residual;

@@ -1,0 +1,43 @@
+//! The built-in outputs (`[[outputs]]` tables), each a `#[typetag::serde]` [`OutputConfig`]
+//! registered with `inventory`:
+//!
+//! | `type` | writes | keys |
+//! | --- | --- | --- |
+//! | `tum` | the estimated trajectory as TUM, covariances in `<path>.cov` | `path`, `covariance` |
+//! | `csv` | the trajectory as CSV (`t,x,y,z,qx,qy,qz,qw[,theta][,sigma_…]`) | `path` |
+//! | `metrics_json` | estimator metrics, run stats, ATE/RPE, NEES, final-pose error | `path`, `align`, `max_time_diff`, `rpe_delta` |
+//! | `plot` | an SVG/PNG figure: x-y paths, covariance ellipses, error vs time | `path`, `ellipse_every`, `width`, `height`, `align`, `title` |
+//!
+//! Relative paths resolve against the config file's directory; every file goes through
+//! [`write_atomic`](crate::write_atomic), so a failed write leaves no half file and keeps the old
+//! one. Each output also returns its metrics in [`OutputReport::metrics`](crate::OutputReport)
+//! (what `estimate run --json` prints).
+//!
+//! [`extract_trajectory`] and [`reference_trajectory`] turn a [`RunResult`](crate::RunResult)
+//! into [`Trajectory`](crate::Trajectory)s; all outputs and the CLI read results through them.
+//!
+//! [`OutputConfig`]: crate::OutputConfig
+
+mod csv;
+mod extract;
+mod metrics_json;
+mod plot;
+mod tum;
+
+pub use csv::{CsvOutput, csv_columns};
+pub use extract::{
+    ExtractError, Extracted, Skipped, extract_trajectory, kitti_reference_stamps,
+    reference_trajectory,
+};
+pub use metrics_json::{MetricsJsonOutput, run_metrics};
+pub use plot::PlotOutput;
+pub use tum::TumOutput;
+
+/// A trajectory write failure as a [`WriteError`](crate::WriteError): file errors stay
+/// [`WriteError::File`](crate::WriteError::File) (bad input), anything else is a failure.
+fn trajectory_write_error(e: crate::TrajectoryError) -> crate::WriteError {
+    match e {
+        crate::TrajectoryError::Output(o) => crate::WriteError::File(o),
+        other => crate::WriteError::Failed(other.to_string()),
+    }
+}
