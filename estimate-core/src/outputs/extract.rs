@@ -31,7 +31,7 @@ pub enum ExtractError {
     },
     /// The poses do not form a valid trajectory (a non-finite value).
     #[error("estimated trajectory: {0}")]
-    Trajectory(#[source] TrajectoryError),
+    Trajectory(#[source] Box<TrajectoryError>),
     /// The reference file could not be read.
     #[error("reference trajectory `{}`: {source}", .path.display())]
     Reference {
@@ -39,7 +39,7 @@ pub enum ExtractError {
         path: PathBuf,
         /// What went wrong.
         #[source]
-        source: TrajectoryError,
+        source: Box<TrajectoryError>,
     },
 }
 
@@ -231,7 +231,7 @@ pub fn extract_trajectory(result: &RunResult) -> Result<Extracted, ExtractError>
         } else {
             trajectory.push(*stamp, pose)
         };
-        pushed.map_err(ExtractError::Trajectory)?;
+        pushed.map_err(|e| ExtractError::Trajectory(Box::new(e)))?;
     }
     Ok(Extracted {
         trajectory,
@@ -277,6 +277,6 @@ pub fn reference_trajectory(result: &RunResult) -> Result<Option<Trajectory>, Ex
     };
     read.map(Some).map_err(|source| ExtractError::Reference {
         path: path.clone(),
-        source,
+        source: Box::new(source),
     })
 }
