@@ -301,7 +301,7 @@ type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::Er
 
 fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> DrawResult<DB> {
     root.fill(&WHITE)?;
-    let (w, h) = root.dim_in_pixel();
+    let (_, h) = root.dim_in_pixel();
     let (upper, lower) = if fig.errors.is_some() {
         let (a, b) = root.split_vertically((f64::from(h) * 0.68) as u32);
         (a, Some(b))
@@ -375,11 +375,11 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Draw
             .draw_series(
                 fig.ellipses
                     .iter()
-                    .map(|e| PathElement::new(e.clone(), ell_color.mix(0.8).stroke_width(1))),
+                    .map(|e| PathElement::new(e.clone(), ell_color.stroke_width(2))),
             )?
             .label("95% covariance")
             .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], ell_color.stroke_width(1))
+                PathElement::new(vec![(x, y), (x + 20, y)], ell_color.stroke_width(2))
             });
     }
     chart
@@ -417,7 +417,6 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Draw
             ell_color.stroke_width(2),
         ))?;
     }
-    let _ = w;
     root.present()
 }
 
