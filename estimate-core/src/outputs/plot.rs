@@ -350,6 +350,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Draw
     let ref_color = RGBColor(40, 40, 40);
     let est_color = RGBColor(31, 119, 180);
     let ell_color = RGBColor(214, 39, 40);
+    let err_color = RGBColor(148, 103, 189);
     if let Some(r) = &fig.reference {
         chart
             .draw_series(LineSeries::new(
@@ -414,7 +415,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Draw
             .draw()?;
         chart.draw_series(LineSeries::new(
             errors.iter().copied(),
-            ell_color.stroke_width(2),
+            err_color.stroke_width(2),
         ))?;
     }
     root.present()
