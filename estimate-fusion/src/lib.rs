@@ -7,3 +7,11 @@
 //! `estimate-graph`, sensor models in `estimate-sensors`.
 //!
 //! Status: the backends arrive with the project's fusion issue; this crate is empty until then.
+
+// The error-state EKF on manifold states, its innovation gate and the RTS smoother.
+pub mod ekf;
+pub mod gating;
+pub mod rts;
+
+pub use ekf::{Ekf, EkfConfig, EkfSettings, Innovation, RejectReason, Rejection};
+pub use gating::{Gate, Threshold};

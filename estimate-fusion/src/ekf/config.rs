@@ -1,0 +1,214 @@
+//! [`EkfConfig`]: the `type = "ekf"` estimator plugin, and its validated form [`EkfSettings`].
+
+use std::collections::BTreeMap;
+
+use estimate_core::typetag;
+use estimate_core::{BuildContext, ConfigError, Estimator, EstimatorConfig, submit_plugin};
+use serde::{Deserialize, Serialize};
+
+use super::Ekf;
+use crate::gating::{Gate, GateConfig, Threshold};
+
+/// The config of the error-state EKF (`[estimator] type = "ekf"`).
+///
+/// ```toml
+/// [estimator]
+/// type = "ekf"
+/// gate = { probability = 0.99 }            # default; or { chi2 = 9.21 }, or { enabled = false }
+/// gates = { odometry = { enabled = false } } # per factor name
+/// max_lag = 1.0                            # seconds of replay buffer for delayed measurements
+/// smoother = true                          # RTS pass in finish
+/// iterations = 1                           # > 1: iterated EKF update
+/// process_noise = [0.01, 0.01, 0.001]      # variance per second per tangent component
+/// initial_sigma = [1.0, 1.0, 0.1]          # prior σ of a variable nothing else introduces
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EkfConfig {
+    /// The global innovation gate (default: the 99% χ² quantile of the residual dimension).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gate: Option<GateConfig>,
+    /// Gates per factor name, overriding [`gate`](Self::gate).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub gates: BTreeMap<String, GateConfig>,
+    /// How far back (seconds) a delayed measurement is still applied by replay (0: none).
+    #[serde(default)]
+    pub max_lag: f64,
+    /// Whether `finish` runs the RTS smoother.
+    #[serde(default)]
+    pub smoother: bool,
+    /// Update iterations (1: EKF; more: iterated EKF, relinearising the update).
+    #[serde(default = "one")]
+    pub iterations: usize,
+    /// The random-walk process noise for a new state with no motion factor: variance per second
+    /// of each tangent component (one value: the same for every component).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub process_noise: Option<Vec<f64>>,
+    /// The prior standard deviations of a new variable nothing else introduces (the first state,
+    /// an augmented bias without a prior factor), around its initial guess (one value: every
+    /// component).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_sigma: Option<Vec<f64>>,
+    /// Whether to apply the covariance reset `P ← J_r(δ) P J_r(δ)ᵀ` after each update.
+    #[serde(default = "yes")]
+    pub covariance_reset: bool,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for EkfConfig {
+    fn default() -> Self {
+        Self {
+            gate: None,
+            gates: BTreeMap::new(),
+            max_lag: 0.0,
+            smoother: false,
+            iterations: 1,
+            process_noise: None,
+            initial_sigma: None,
+            covariance_reset: true,
+        }
+    }
+}
+
+/// An invalid [`EkfConfig`] field.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SettingError {
+    /// The field (`gate.chi2`, `max_lag`, ...).
+    pub field: String,
+    /// What was expected.
+    pub expected: String,
+}
+
+impl core::fmt::Display for SettingError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "ekf setting `{}`: expected {}", self.field, self.expected)
+    }
+}
+
+impl std::error::Error for SettingError {}
+
+/// The validated settings of an [`Ekf`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct EkfSettings {
+    /// The innovation gates.
+    pub gate: Gate,
+    /// The replay window in seconds (0: delayed measurements are rejected).
+    pub max_lag: f64,
+    /// Whether `finish` smooths.
+    pub smoother: bool,
+    /// Update iterations (≥ 1).
+    pub iterations: usize,
+    /// Random-walk variance per second per tangent component (one value broadcasts).
+    pub process_noise: Option<Vec<f64>>,
+    /// Prior σ per tangent component (one value broadcasts).
+    pub initial_sigma: Option<Vec<f64>>,
+    /// Whether the covariance reset is applied.
+    pub covariance_reset: bool,
+}
+
+fn positive_list(field: &str, v: &Option<Vec<f64>>) -> Result<(), SettingError> {
+    if let Some(v) = v
+        && (v.is_empty() || v.iter().any(|x| !(x.is_finite() && *x >= 0.0)))
+    {
+        return Err(SettingError {
+            field: field.to_owned(),
+            expected: format!("a non-empty list of finite non-negative numbers, not {v:?}"),
+        });
+    }
+    Ok(())
+}
+
+impl EkfConfig {
+    /// Validates the config.
+    ///
+    /// # Errors
+    /// [`SettingError`] naming the bad field.
+    pub fn settings(&self) -> Result<EkfSettings, SettingError> {
+        let threshold = |field: String, g: &GateConfig| {
+            Threshold::from_config(g).map_err(|expected| SettingError { field, expected })
+        };
+        let mut gate = match &self.gate {
+            Some(g) => Gate::new(threshold("gate".to_owned(), g)?),
+            None => Gate::default(),
+        };
+        for (name, g) in &self.gates {
+            gate = gate.with(name.clone(), threshold(format!("gates.{name}"), g)?);
+        }
+        if !(self.max_lag.is_finite() && self.max_lag >= 0.0) {
+            return Err(SettingError {
+                field: "max_lag".into(),
+                expected: format!("a non-negative number of seconds, not {}", self.max_lag),
+            });
+        }
+        if self.iterations == 0 {
+            return Err(SettingError {
+                field: "iterations".into(),
+                expected: "at least 1".into(),
+            });
+        }
+        positive_list("process_noise", &self.process_noise)?;
+        positive_list("initial_sigma", &self.initial_sigma)?;
+        if let Some(s) = &self.initial_sigma
+            && s.iter().any(|x| *x <= 0.0)
+        {
+            return Err(SettingError {
+                field: "initial_sigma".into(),
+                expected: "positive standard deviations".into(),
+            });
+        }
+        Ok(EkfSettings {
+            gate,
+            max_lag: self.max_lag,
+            smoother: self.smoother,
+            iterations: self.iterations,
+            process_noise: self.process_noise.clone(),
+            initial_sigma: self.initial_sigma.clone(),
+            covariance_reset: self.covariance_reset,
+        })
+    }
+}
+
+#[typetag::serde(name = "ekf")]
+impl EstimatorConfig for EkfConfig {
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Estimator>, ConfigError> {
+        let settings = self
+            .settings()
+            .map_err(|e| ctx.invalid(&e.field, e.expected))?;
+        Ok(Box::new(Ekf::with_settings(settings)))
+    }
+    fn clone_box(&self) -> Box<dyn EstimatorConfig> {
+        Box::new(self.clone())
+    }
+}
+
+/// The example registered with the plugin (and listed by `estimate plugins`).
+#[must_use]
+pub fn example() -> EkfConfig {
+    EkfConfig {
+        gate: Some(GateConfig {
+            chi2: None,
+            probability: Some(0.99),
+            enabled: true,
+        }),
+        max_lag: 1.0,
+        smoother: true,
+        process_noise: Some(vec![0.01, 0.01, 0.001]),
+        initial_sigma: Some(vec![1.0, 1.0, 0.1]),
+        ..EkfConfig::default()
+    }
+}
+
+submit_plugin!(
+    estimator,
+    EkfConfig,
+    "Error-state EKF on manifold states: prediction from any between factor, update from any \
+     factor (Joseph form), χ² gating, delayed-measurement replay, RTS smoother",
+    example = example()
+);

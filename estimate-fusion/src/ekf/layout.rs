@@ -1,0 +1,111 @@
+//! [`Layout`]: where each variable's tangent block sits in the joint error state.
+
+use estimate_core::Key;
+use nalgebra::DMatrix;
+
+/// One variable's block in the joint error state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Slot {
+    /// The variable.
+    pub key: Key,
+    /// The first row/column of its block.
+    pub offset: usize,
+    /// Its tangent dimension.
+    pub dim: usize,
+}
+
+/// The ordered variables of the joint error state `δ = [δ₁; δ₂; …]` and their offsets.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Layout {
+    slots: Vec<Slot>,
+    dim: usize,
+}
+
+impl Layout {
+    /// The slot of `key`, if it is in the layout (linear search: filter states are small).
+    #[must_use]
+    pub fn find(&self, key: Key) -> Option<Slot> {
+        self.slots.iter().find(|s| s.key == key).copied()
+    }
+
+    /// Whether `key` is in the layout.
+    #[must_use]
+    pub fn contains(&self, key: Key) -> bool {
+        self.slots.iter().any(|s| s.key == key)
+    }
+
+    /// Appends `key` with tangent dimension `dim`, returning its slot.
+    pub fn push(&mut self, key: Key, dim: usize) -> Slot {
+        let slot = Slot {
+            key,
+            offset: self.dim,
+            dim,
+        };
+        self.slots.push(slot);
+        self.dim += dim;
+        slot
+    }
+
+    /// The total tangent dimension.
+    #[must_use]
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// The slots in order.
+    #[must_use]
+    pub fn slots(&self) -> &[Slot] {
+        &self.slots
+    }
+
+    /// The number of variables.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// Whether the layout is empty.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+
+    /// The layout of the variables for which `keep` is true, and the rows of the old joint
+    /// state they occupy (in order).
+    #[must_use]
+    pub fn retain(&self, mut keep: impl FnMut(Key) -> bool) -> (Layout, Vec<usize>) {
+        let mut out = Layout::default();
+        let mut rows = Vec::new();
+        for s in &self.slots {
+            if keep(s.key) {
+                out.push(s.key, s.dim);
+                rows.extend(s.offset..s.offset + s.dim);
+            }
+        }
+        (out, rows)
+    }
+}
+
+/// The square submatrix of `m` on `rows` (rows and columns).
+#[must_use]
+pub fn select_square(m: &DMatrix<f64>, rows: &[usize]) -> DMatrix<f64> {
+    DMatrix::from_fn(rows.len(), rows.len(), |i, j| m[(rows[i], rows[j])])
+}
+
+/// The rows `rows` of `m` (all columns).
+#[must_use]
+pub fn select_rows(m: &DMatrix<f64>, rows: &[usize]) -> DMatrix<f64> {
+    DMatrix::from_fn(rows.len(), m.ncols(), |i, j| m[(rows[i], j)])
+}
+
+/// `(A + Aᵀ)/2` in place.
+pub fn symmetrise(m: &mut DMatrix<f64>) {
+    let n = m.nrows();
+    for i in 0..n {
+        for j in (i + 1)..n {
+            let v = 0.5 * (m[(i, j)] + m[(j, i)]);
+            m[(i, j)] = v;
+            m[(j, i)] = v;
+        }
+    }
+}

@@ -1,0 +1,441 @@
+//! Introducing variables into the filter: the prediction from a motion factor, the random-walk
+//! process model, a prior, and the orchestration of one `add` ([`Ekf::process`]).
+
+use estimate_core::{EstimatorError, Factor, Key, ValuesError};
+use estimate_manifold::DynManifold;
+use nalgebra::DMatrix;
+
+use super::layout::{self, symmetrise};
+use super::{Ekf, PREDICTION_ITERATIONS, RejectReason, is_state};
+use crate::rts::RtsStep;
+
+/// The filter before the first state introduction of an `add`, and the linear map from its
+/// error state to the current one (for the RTS transition Jacobian).
+struct Capture {
+    layout: super::Layout,
+    values: Vec<Box<dyn DynManifold>>,
+    cov: DMatrix<f64>,
+    /// `∂δ_now/∂δ_before`.
+    map: DMatrix<f64>,
+}
+
+/// Why a factor could not introduce its new variable.
+enum NotIntroduced {
+    /// Keep the factor for an update once the variable is in (singular or non-square `J_n`).
+    Keep(String),
+    /// Reject the factor (non-finite, invalid).
+    Reject(RejectReason, String),
+}
+
+impl Ekf {
+    /// Applies one `add`: initial guesses, introductions (predictions), updates, marginalisation.
+    pub(super) fn process(
+        &mut self,
+        stamp: f64,
+        factors: &[Box<dyn Factor>],
+        initial: &[(Key, Box<dyn DynManifold>)],
+    ) -> Result<(), EstimatorError> {
+        for (key, value) in initial {
+            if !self.current.contains(*key) {
+                self.current.insert_dyn(*key, value.clone());
+            }
+        }
+        for f in factors {
+            for &k in f.keys() {
+                if !self.current.contains(k) {
+                    return Err(EstimatorError::Values(ValuesError::Missing(k)));
+                }
+            }
+        }
+        let mut used = vec![false; factors.len()];
+        let mut pending: Vec<Key> = Vec::new();
+        for k in initial
+            .iter()
+            .map(|(k, _)| *k)
+            .chain(factors.iter().flat_map(|f| f.keys().iter().copied()))
+        {
+            if !self.known.contains_key(&k) && !pending.contains(&k) {
+                pending.push(k);
+            }
+        }
+        // A new state older than the newest: a filter cannot insert it.
+        if let Some((newest, _)) = self.newest {
+            let past: Vec<Key> = pending
+                .iter()
+                .copied()
+                .filter(|k| is_state(*k) && stamp < newest - estimate_core::Timeline::TOLERANCE)
+                .collect();
+            for k in past {
+                pending.retain(|p| *p != k);
+                self.current.remove(k);
+                for (i, f) in factors.iter().enumerate() {
+                    if !used[i] && f.keys().contains(&k) {
+                        used[i] = true;
+                        self.reject(
+                            stamp,
+                            f.as_ref(),
+                            None,
+                            RejectReason::PastState,
+                            format!("state {k} at t = {stamp} s is older than the newest state at t = {newest} s"),
+                        );
+                    }
+                }
+            }
+        }
+        let mut capture: Option<Capture> = None;
+        let mut new_state: Option<Key> = None;
+
+        // Predictions: a factor on exactly one new variable and on filter variables.
+        let mut tried = vec![false; factors.len()];
+        loop {
+            let mut progress = false;
+            for (i, f) in factors.iter().enumerate() {
+                if used[i] || tried[i] || f.keys().len() < 2 {
+                    continue;
+                }
+                let mut unknown = f.keys().iter().filter(|k| !self.known.contains_key(k));
+                let (Some(&n), None) = (unknown.next(), unknown.next()) else {
+                    continue;
+                };
+                if !pending.contains(&n) || f.keys().iter().any(|k| *k != n && !self.layout.contains(*k)) {
+                    continue;
+                }
+                tried[i] = true;
+                self.begin_capture(&mut capture, n);
+                match self.introduce_by_factor(f.as_ref(), n, capture.as_mut()) {
+                    Ok(()) => {
+                        used[i] = true;
+                        progress = true;
+                        self.counters.predictions += 1;
+                        self.introduce_done(n, stamp, &mut pending, &mut new_state);
+                    }
+                    Err(NotIntroduced::Keep(_)) => {}
+                    Err(NotIntroduced::Reject(reason, detail)) => {
+                        used[i] = true;
+                        self.reject(stamp, f.as_ref(), None, reason, detail);
+                    }
+                }
+            }
+            if !progress {
+                break;
+            }
+        }
+
+        // The rest: process model, prior, or a unary factor with an invertible Jacobian.
+        for n in pending.clone() {
+            if is_state(n)
+                && let (Some((prev_stamp, prev)), Some(q)) =
+                    (self.newest, self.settings.process_noise.clone())
+                && self.layout.contains(prev)
+            {
+                self.begin_capture(&mut capture, n);
+                self.introduce_by_process_model(n, prev, (stamp - prev_stamp).max(0.0), &q, capture.as_mut())?;
+                self.counters.process_predictions += 1;
+                self.introduce_done(n, stamp, &mut pending, &mut new_state);
+                continue;
+            }
+            if let Some(sigma) = self.settings.initial_sigma.clone() {
+                if is_state(n) {
+                    self.begin_capture(&mut capture, n);
+                }
+                self.introduce_prior(n, &sigma, capture.as_mut())?;
+                self.counters.priors += 1;
+                self.introduce_done(n, stamp, &mut pending, &mut new_state);
+                continue;
+            }
+            let unary = factors.iter().enumerate().find(|(i, f)| {
+                !used[*i] && f.keys() == [n]
+            });
+            if let Some((i, f)) = unary {
+                if is_state(n) {
+                    self.begin_capture(&mut capture, n);
+                }
+                match self.introduce_by_factor(f.as_ref(), n, capture.as_mut()) {
+                    Ok(()) => {
+                        used[i] = true;
+                        self.counters.factor_initialisations += 1;
+                        self.introduce_done(n, stamp, &mut pending, &mut new_state);
+                        continue;
+                    }
+                    Err(NotIntroduced::Keep(detail) | NotIntroduced::Reject(_, detail)) => {
+                        return Err(EstimatorError::InvalidProblem(format!(
+                            "variable {n} at t = {stamp} s: its unary factor {} cannot initialise it ({detail}) and there is no `initial_sigma` prior",
+                            f.name()
+                        )));
+                    }
+                }
+            }
+            self.current.remove(n);
+            return Err(EstimatorError::InvalidProblem(format!(
+                "variable {n} at t = {stamp} s enters the filter with no factor linking it to the \
+                 filter's variables; configure `process_noise` (a random-walk prediction) or \
+                 `initial_sigma` (a prior)"
+            )));
+        }
+        if let Some(c) = capture.take()
+            && let Some(n) = new_state
+        {
+            self.finish_capture(c, n);
+        }
+
+        // Updates.
+        for (i, f) in factors.iter().enumerate() {
+            if used[i] {
+                continue;
+            }
+            if f.keys().iter().all(|k| self.layout.contains(*k)) {
+                self.update(stamp, f.as_ref());
+            } else {
+                let past: Vec<String> = f
+                    .keys()
+                    .iter()
+                    .filter(|k| self.is_past(**k))
+                    .map(ToString::to_string)
+                    .collect();
+                self.reject(
+                    stamp,
+                    f.as_ref(),
+                    None,
+                    RejectReason::BeyondLag,
+                    format!("on past state(s) {} no longer in the filter", past.join(", ")),
+                );
+            }
+        }
+        if let Some(n) = new_state {
+            self.marginalise_states_except(n);
+        }
+        Ok(())
+    }
+
+    fn introduce_done(
+        &mut self,
+        n: Key,
+        stamp: f64,
+        pending: &mut Vec<Key>,
+        new_state: &mut Option<Key>,
+    ) {
+        self.mark_known(n, stamp);
+        pending.retain(|k| *k != n);
+        if is_state(n) {
+            *new_state = Some(n);
+        }
+    }
+
+    /// Starts the RTS capture before the first state introduction of an `add`.
+    fn begin_capture(&self, capture: &mut Option<Capture>, n: Key) {
+        if !self.settings.smoother || capture.is_some() || !is_state(n) || self.layout.is_empty() {
+            return;
+        }
+        let values = self
+            .layout
+            .slots()
+            .iter()
+            .filter_map(|s| self.current.get_dyn(s.key).ok().map(DynManifold::clone_box))
+            .collect();
+        let d = self.layout.dim();
+        *capture = Some(Capture {
+            layout: self.layout.clone(),
+            values,
+            cov: self.cov.clone(),
+            map: DMatrix::identity(d, d),
+        });
+    }
+
+    /// Stores the RTS record: the filtered moments before, the predicted ones after
+    /// marginalising the old states, and the transition Jacobian.
+    fn finish_capture(&mut self, c: Capture, keep: Key) {
+        let (predicted, rows) = self.layout.retain(|k| !is_state(k) || k == keep);
+        let values = predicted
+            .slots()
+            .iter()
+            .filter_map(|s| self.current.get_dyn(s.key).ok().map(DynManifold::clone_box))
+            .collect();
+        self.rts.push(RtsStep {
+            filtered_layout: c.layout,
+            filtered_values: c.values,
+            filtered_cov: c.cov,
+            predicted_cov: layout::select_square(&self.cov, &rows),
+            transition: layout::select_rows(&c.map, &rows),
+            predicted_layout: predicted,
+            predicted_values: values,
+        });
+    }
+
+    /// Grows the joint covariance by a new block: `cross = Cov(δ_old, δ_new)`, `block = Cov(δ_new)`.
+    fn grow(&mut self, n: Key, dim: usize, cross: &DMatrix<f64>, block: &DMatrix<f64>) {
+        let old = self.layout.dim();
+        let mut cov = DMatrix::zeros(old + dim, old + dim);
+        cov.view_mut((0, 0), (old, old)).copy_from(&self.cov);
+        cov.view_mut((0, old), (old, dim)).copy_from(cross);
+        cov.view_mut((old, 0), (dim, old)).copy_from(&cross.transpose());
+        cov.view_mut((old, old), (dim, dim)).copy_from(block);
+        symmetrise(&mut cov);
+        self.cov = cov;
+        self.layout.push(n, dim);
+    }
+
+    /// The prediction from factor `f` on the new variable `n` and filter variables (see the
+    /// module documentation): Gauss-Newton on `r` over `X_n`, then the augmented covariance.
+    fn introduce_by_factor(
+        &mut self,
+        f: &dyn Factor,
+        n: Key,
+        capture: Option<&mut Capture>,
+    ) -> Result<(), NotIntroduced> {
+        let dim = self
+            .current
+            .get_dyn(n)
+            .map_err(|e| NotIntroduced::Reject(RejectReason::Invalid, e.to_string()))?
+            .dim();
+        if f.dim() != dim {
+            return Err(NotIntroduced::Keep(format!(
+                "J_n is {}×{dim}, not square",
+                f.dim()
+            )));
+        }
+        let Some(ni) = f.keys().iter().position(|k| *k == n) else {
+            return Err(NotIntroduced::Reject(RejectReason::Invalid, "no such key".into()));
+        };
+        let start = self.current.get_dyn(n).map(DynManifold::clone_box).ok();
+        let restore = |ekf: &mut Self| {
+            if let Some(v) = start.clone() {
+                ekf.current.insert_dyn(n, v);
+            }
+        };
+        let mut it = 0;
+        let (eval, jn_inv) = loop {
+            let eval = match f.evaluate(&self.current, true) {
+                Ok(e) => e,
+                Err(e) => {
+                    restore(self);
+                    return Err(NotIntroduced::Reject(RejectReason::Invalid, e.to_string()));
+                }
+            };
+            let finite = eval.residual.iter().all(|v| v.is_finite())
+                && eval.jacobians.iter().all(|j| j.iter().all(|v| v.is_finite()));
+            if !finite || eval.residual.len() != dim || eval.jacobians.len() != f.keys().len() {
+                restore(self);
+                return Err(NotIntroduced::Reject(
+                    RejectReason::NonFinite,
+                    "non-finite or malformed residual/Jacobian while predicting".into(),
+                ));
+            }
+            let jn = &eval.jacobians[ni];
+            let Some(jn_inv) = jn.clone().try_inverse().filter(|m| m.iter().all(|v| v.is_finite())) else {
+                restore(self);
+                return Err(NotIntroduced::Keep("J_n is singular".into()));
+            };
+            let scale = 1.0 + eval.residual.amax();
+            if eval.residual.amax() <= 1e-14 * scale || it == PREDICTION_ITERATIONS {
+                break (eval, jn_inv);
+            }
+            let step = -(&jn_inv * &eval.residual);
+            if let Ok(v) = self.current.get_dyn_mut(n)
+                && v.plus_assign(step.as_slice()).is_err()
+            {
+                restore(self);
+                return Err(NotIntroduced::Reject(RejectReason::Invalid, "bad step".into()));
+            }
+            it += 1;
+        };
+        // A = −J_n⁻¹ J_a over the layout.
+        let old = self.layout.dim();
+        let mut a = DMatrix::zeros(dim, old);
+        for (k, j) in f.keys().iter().zip(&eval.jacobians) {
+            if *k == n {
+                continue;
+            }
+            if let Some(s) = self.layout.find(*k) {
+                let block = -(&jn_inv * j);
+                a.view_mut((0, s.offset), (dim, s.dim)).copy_from(&block);
+            }
+        }
+        let r = f.noise().covariance();
+        let cross = &self.cov * a.transpose();
+        let block = &a * &cross + &jn_inv * r * jn_inv.transpose();
+        if !(cross.iter().all(|v| v.is_finite()) && block.iter().all(|v| v.is_finite())) {
+            restore(self);
+            return Err(NotIntroduced::Reject(
+                RejectReason::Diverged,
+                "non-finite predicted covariance".into(),
+            ));
+        }
+        if let Some(c) = capture {
+            let rows = &a * &c.map;
+            c.map = stack(&c.map, &rows);
+        }
+        self.grow(n, dim, &cross, &block);
+        Ok(())
+    }
+
+    /// The random-walk prediction `X_n = X_prev ⊕ w`, `w ~ N(0, Q Δt)`.
+    fn introduce_by_process_model(
+        &mut self,
+        n: Key,
+        prev: Key,
+        dt: f64,
+        q: &[f64],
+        capture: Option<&mut Capture>,
+    ) -> Result<(), EstimatorError> {
+        let value = self.current.get_dyn(prev)?.clone_box();
+        let s = self
+            .layout
+            .find(prev)
+            .ok_or_else(|| EstimatorError::Failed(format!("{prev} is not in the filter")))?;
+        let qd = broadcast(q, s.dim, "process_noise")?;
+        self.current.insert_dyn(n, value);
+        let cross = self.cov.columns(s.offset, s.dim).into_owned();
+        let mut block = self.cov.view((s.offset, s.offset), (s.dim, s.dim)).into_owned();
+        for (i, qi) in qd.iter().enumerate() {
+            block[(i, i)] += qi * dt;
+        }
+        if let Some(c) = capture {
+            let rows = c.map.rows(s.offset, s.dim).into_owned();
+            c.map = stack(&c.map, &rows);
+        }
+        self.grow(n, s.dim, &cross, &block);
+        Ok(())
+    }
+
+    /// The prior `N(initial guess, diag(σ²))`, independent of the filter.
+    fn introduce_prior(
+        &mut self,
+        n: Key,
+        sigma: &[f64],
+        capture: Option<&mut Capture>,
+    ) -> Result<(), EstimatorError> {
+        let dim = self.current.get_dyn(n)?.dim();
+        let s = broadcast(sigma, dim, "initial_sigma")?;
+        let block = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+            dim,
+            s.iter().map(|v| v * v),
+        ));
+        let cross = DMatrix::zeros(self.layout.dim(), dim);
+        if let Some(c) = capture {
+            let rows = DMatrix::zeros(dim, c.map.ncols());
+            c.map = stack(&c.map, &rows);
+        }
+        self.grow(n, dim, &cross, &block);
+        Ok(())
+    }
+}
+
+/// `[top; bottom]`.
+fn stack(top: &DMatrix<f64>, bottom: &DMatrix<f64>) -> DMatrix<f64> {
+    let mut out = DMatrix::zeros(top.nrows() + bottom.nrows(), top.ncols());
+    out.view_mut((0, 0), top.shape()).copy_from(top);
+    out.view_mut((top.nrows(), 0), bottom.shape())
+        .copy_from(bottom);
+    out
+}
+
+/// `v` of length `dim` (one value broadcast).
+fn broadcast(v: &[f64], dim: usize, what: &str) -> Result<Vec<f64>, EstimatorError> {
+    match v.len() {
+        1 => Ok(vec![v[0]; dim]),
+        l if l == dim => Ok(v.to_vec()),
+        l => Err(EstimatorError::InvalidProblem(format!(
+            "`{what}` has {l} values but the variable has {dim} tangent dimensions"
+        ))),
+    }
+}
