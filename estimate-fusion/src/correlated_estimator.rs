@@ -1,0 +1,446 @@
+//! The `correlated_fusion` estimator plugin: odometry/GNSS fusion of a planar pose with the
+//! odometry–GNSS cross-covariance of Mirats Tur & Albores Borja 2007 (Sec. III, eqs. 9-14) and a
+//! Gauss-Markov GNSS error (Appendix C).
+//!
+//! It consumes the pipeline's factors on a chain of SE(2) states (keys in the order the runner
+//! creates them):
+//!
+//! - a **binary** factor `f(X_a, X_b)` from the current state `a` to a new state `b` is the
+//!   odometry increment `ΔP^od`. The prediction `X_b` is the zero of its residual (Gauss-Newton
+//!   from the initial guess, exact in one step for a between factor); with the Jacobians
+//!   `J_a, J_b` of [`Factor::evaluate`] there, the error propagates as
+//!   `e_b = F e_a + J_b⁻¹ n`, `F = −J_b⁻¹ J_a`, so `A = F P^f Fᵀ + J_b⁻¹ Q J_b⁻ᵀ` with `Q` the
+//!   factor's noise covariance (the composition `P^od_k = P^f_{k−1} ⊕ ΔP^od_k`);
+//! - a **unary** factor on the current state whose name is listed in `gnss.factors` (default
+//!   `gnss_position`) is a GNSS estimate of `h(X)` (`r = h(X) − z`, Jacobian `H`, covariance
+//!   `C` from its noise model), correlated with the odometry through `B`: the update is the
+//!   partial-state correlated fusion [`crate::correlated::fuse_observed`] with innovation
+//!   `ν = −r`, `X ← X ⊕ K ν`, and `B` from the Gauss-Markov recursion
+//!   [`GaussMarkovCrossCovariance`] (correlation time `gnss.tau`, so the correlation decays
+//!   across GNSS outages);
+//! - any other unary factor (a prior, ...) is an independent measurement: the same update with
+//!   `B = 0`.
+//!
+//! `add(stamp, …)` takes `stamp` as the stamp of the state a binary factor introduces (the
+//! odometry measurement's stamp), used for `Δt` in `ρ = e^{−Δt/τ}`. A unary factor on a state the
+//! filter has not reached yet is held until that state is predicted; factors on states it has
+//! already passed (and binary factors not extending the chain) cannot be used by a filter and are
+//! counted in the `dropped_factors` metric. Robust kernels are ignored (a robust update against
+//! multipath is future work). The first state starts at its initial guess with covariance
+//! `diag(initial_sigmas)²`.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use estimate_core::typetag;
+use estimate_core::{
+    BuildContext, ConfigError, Estimate, Estimator, EstimatorConfig, EstimatorError, Factor, Key,
+    SensorOutput, Timeline, Values, submit_plugin,
+};
+use estimate_manifold::{Manifold, SE2};
+use nalgebra::{DMatrix, DVector, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::correlated::fuse_observed;
+use crate::cross_covariance::GaussMarkovCrossCovariance;
+
+/// The GNSS error model of [`CorrelatedFusionConfig`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GnssCorrelationConfig {
+    /// Correlation time `τ` of the first-order Gauss-Markov GNSS error, in seconds (`> 0`).
+    pub tau: f64,
+    /// Names of the unary factors that are GNSS fixes (default `["gnss_position"]`).
+    #[serde(default = "default_gnss_factors")]
+    pub factors: Vec<String>,
+}
+
+fn default_gnss_factors() -> Vec<String> {
+    vec!["gnss_position".into()]
+}
+
+fn default_initial_sigmas() -> [f64; 3] {
+    [0.1, 0.1, 0.05]
+}
+
+/// A χ² gate on the GNSS innovation: a fix with `νᵀ S⁻¹ ν > chi2` is rejected.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GateConfig {
+    /// The threshold (e.g. 9.21 for 2 degrees of freedom at 99%).
+    pub chi2: f64,
+}
+
+/// The config of the `correlated_fusion` estimator (see the module doc).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CorrelatedFusionConfig {
+    /// The GNSS error's correlation.
+    pub gnss: GnssCorrelationConfig,
+    /// Standard deviations `(x, y, θ)` (m, m, rad) of the first state's initial guess.
+    #[serde(default = "default_initial_sigmas")]
+    pub initial_sigmas: [f64; 3],
+    /// An optional χ² gate on GNSS fixes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gate: Option<GateConfig>,
+    /// Use `B = 0` (the naive, overconfident Kalman fusion), for comparisons.
+    #[serde(default)]
+    pub ignore_cross_covariance: bool,
+}
+
+impl CorrelatedFusionConfig {
+    /// The config for correlation time `tau` with the defaults otherwise.
+    #[must_use]
+    pub fn new(tau: f64) -> Self {
+        Self {
+            gnss: GnssCorrelationConfig {
+                tau,
+                factors: default_gnss_factors(),
+            },
+            initial_sigmas: default_initial_sigmas(),
+            gate: None,
+            ignore_cross_covariance: false,
+        }
+    }
+
+    /// The estimator, after validating the config (`field` names the bad one).
+    ///
+    /// # Errors
+    /// `(field, expected)` for a non-positive `tau`, initial sigma or gate.
+    pub fn estimator(&self) -> Result<CorrelatedFusion, (&'static str, String)> {
+        let cross = GaussMarkovCrossCovariance::new(self.gnss.tau)
+            .map_err(|_| ("gnss.tau", format!("a positive time in seconds, not {}", self.gnss.tau)))?;
+        if self.initial_sigmas.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err((
+                "initial_sigmas",
+                format!("three positive standard deviations, not {:?}", self.initial_sigmas),
+            ));
+        }
+        if let Some(gate) = &self.gate {
+            if !(gate.chi2.is_finite() && gate.chi2 > 0.0) {
+                return Err(("gate.chi2", format!("a positive threshold, not {}", gate.chi2)));
+            }
+        }
+        Ok(CorrelatedFusion {
+            config: self.clone(),
+            values: Values::new(),
+            covariances: BTreeMap::new(),
+            current: None,
+            passed: BTreeSet::new(),
+            pending: BTreeMap::new(),
+            cross,
+            counters: Counters::default(),
+        })
+    }
+}
+
+#[typetag::serde(name = "correlated_fusion")]
+impl EstimatorConfig for CorrelatedFusionConfig {
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Estimator>, ConfigError> {
+        self.estimator()
+            .map(|e| Box::new(e) as Box<dyn Estimator>)
+            .map_err(|(field, expected)| ctx.invalid(field, expected))
+    }
+    fn clone_box(&self) -> Box<dyn EstimatorConfig> {
+        Box::new(self.clone())
+    }
+}
+
+submit_plugin!(
+    estimator,
+    CorrelatedFusionConfig,
+    "Correlated odometry/GNSS fusion of a planar pose (Mirats Tur & Albores Borja 2007) with Gauss-Markov GNSS noise",
+    example = CorrelatedFusionConfig {
+        gate: Some(GateConfig { chi2: 13.82 }),
+        ..CorrelatedFusionConfig::new(30.0)
+    }
+);
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Counters {
+    predictions: usize,
+    gnss_fixes: usize,
+    gated: usize,
+    other_updates: usize,
+    dropped: usize,
+}
+
+/// The `correlated_fusion` backend (see the module doc); built by [`CorrelatedFusionConfig`].
+#[derive(Debug)]
+pub struct CorrelatedFusion {
+    config: CorrelatedFusionConfig,
+    /// Fused states and initial guesses of states not reached yet.
+    values: Values,
+    covariances: BTreeMap<Key, DMatrix<f64>>,
+    /// The current state and its stamp (if known).
+    current: Option<(Key, Option<f64>)>,
+    passed: BTreeSet<Key>,
+    pending: BTreeMap<Key, Vec<Box<dyn Factor>>>,
+    cross: GaussMarkovCrossCovariance,
+    counters: Counters,
+}
+
+fn failed(factor: &dyn Factor, e: impl core::fmt::Display) -> EstimatorError {
+    EstimatorError::Failed(format!("correlated_fusion, factor {}: {e}", factor.name()))
+}
+
+impl CorrelatedFusion {
+    /// The cross-covariance tracker (for inspection).
+    #[must_use]
+    pub fn cross_covariance(&self) -> &GaussMarkovCrossCovariance {
+        &self.cross
+    }
+
+    /// The covariance of a fused state, in its tangent space.
+    #[must_use]
+    pub fn covariance(&self, key: Key) -> Option<&DMatrix<f64>> {
+        self.covariances.get(&key)
+    }
+
+    fn initialise(&mut self, key: Key, stamp: Option<f64>) -> Result<(), EstimatorError> {
+        let x: SE2 = *self.values.get::<SE2, 3>(key).map_err(|e| {
+            EstimatorError::InvalidProblem(format!(
+                "correlated_fusion needs an SE(2) initial guess for the first state: {e}"
+            ))
+        })?;
+        self.values.insert(key, x);
+        let s = self.config.initial_sigmas;
+        self.covariances.insert(
+            key,
+            DMatrix::from_diagonal(&DVector::from_vec(vec![s[0] * s[0], s[1] * s[1], s[2] * s[2]])),
+        );
+        self.current = Some((key, stamp));
+        self.flush_pending(key)
+    }
+
+    fn flush_pending(&mut self, key: Key) -> Result<(), EstimatorError> {
+        if let Some(factors) = self.pending.remove(&key) {
+            for f in factors {
+                self.update(f.as_ref())?;
+            }
+        }
+        Ok(())
+    }
+
+    fn add_factor(&mut self, f: Box<dyn Factor>, stamp: f64) -> Result<(), EstimatorError> {
+        match *f.keys() {
+            [key] => {
+                match self.current {
+                    None => {
+                        self.initialise(key, Some(stamp))?;
+                        self.update(f.as_ref())
+                    }
+                    Some((cur, _)) if cur == key => self.update(f.as_ref()),
+                    Some(_) if self.passed.contains(&key) => {
+                        self.counters.dropped += 1;
+                        Ok(())
+                    }
+                    Some(_) => {
+                        self.pending.entry(key).or_default().push(f);
+                        Ok(())
+                    }
+                }
+            }
+            [a, b] => {
+                if self.current.is_none() {
+                    self.initialise(a, None)?;
+                }
+                match self.current {
+                    Some((cur, cur_stamp))
+                        if cur == a && !self.passed.contains(&b) && b != a =>
+                    {
+                        self.predict(f.as_ref(), a, b, cur_stamp, stamp)
+                    }
+                    _ => {
+                        self.counters.dropped += 1;
+                        Ok(())
+                    }
+                }
+            }
+            _ => Err(EstimatorError::InvalidProblem(format!(
+                "correlated_fusion takes unary and binary factors; {} has {} keys",
+                f.name(),
+                f.keys().len()
+            ))),
+        }
+    }
+
+    fn predict(
+        &mut self,
+        f: &dyn Factor,
+        a: Key,
+        b: Key,
+        stamp_a: Option<f64>,
+        stamp_b: f64,
+    ) -> Result<(), EstimatorError> {
+        if f.dim() != 3 {
+            return Err(EstimatorError::InvalidProblem(format!(
+                "correlated_fusion: odometry factor {} has dimension {}, expected 3 (SE(2))",
+                f.name(),
+                f.dim()
+            )));
+        }
+        let xa: SE2 = *self.values.get::<SE2, 3>(a)?;
+        let mut xb: SE2 = self.values.get::<SE2, 3>(b).copied().unwrap_or(xa);
+        let mut local = Values::new();
+        local.insert(a, xa);
+        // Gauss-Newton on X_b for r(X_a, X_b) = 0.
+        let mut converged = false;
+        for _ in 0..20 {
+            local.insert(b, xb);
+            let eval = f.evaluate(&local, true)?;
+            if eval.residual.norm() < 1e-12 {
+                converged = true;
+                break;
+            }
+            let jb = eval
+                .jacobians
+                .get(1)
+                .ok_or_else(|| failed(f, "no Jacobian for the second state"))?;
+            let step = jb
+                .clone()
+                .lu()
+                .solve(&eval.residual)
+                .ok_or_else(|| failed(f, "singular Jacobian with respect to the new state"))?;
+            xb = xb.plus(&(-Vector3::from_column_slice(step.as_slice())));
+        }
+        local.insert(b, xb);
+        let eval = f.evaluate(&local, true)?;
+        if !converged && !(eval.residual.norm() < 1e-9) {
+            return Err(failed(
+                f,
+                format!(
+                    "could not solve for the new state (residual norm {:e})",
+                    eval.residual.norm()
+                ),
+            ));
+        }
+        let [ja, jb] = eval.jacobians.as_slice() else {
+            return Err(failed(f, "expected two Jacobians"));
+        };
+        let jb_lu = jb.clone().lu();
+        let f_mat = -jb_lu
+            .solve(ja)
+            .ok_or_else(|| failed(f, "singular Jacobian with respect to the new state"))?;
+        let jb_inv = jb_lu
+            .try_inverse()
+            .ok_or_else(|| failed(f, "singular Jacobian with respect to the new state"))?;
+        let q = f.noise().covariance();
+        let pa = self
+            .covariances
+            .get(&a)
+            .ok_or_else(|| failed(f, "no covariance for the current state"))?;
+        let pb = &f_mat * pa * f_mat.transpose() + &jb_inv * q * jb_inv.transpose();
+        let pb = (&pb + pb.transpose()) * 0.5;
+        if !pb.iter().all(|v| v.is_finite()) {
+            return Err(failed(f, "non-finite predicted covariance"));
+        }
+        let dt = stamp_a.map_or(0.0, |t| stamp_b - t);
+        self.cross.propagate(&f_mat, dt).map_err(|e| failed(f, e))?;
+        self.values.insert(b, xb);
+        self.covariances.insert(b, pb);
+        self.passed.insert(a);
+        self.current = Some((b, Some(stamp_b)));
+        self.counters.predictions += 1;
+        self.flush_pending(b)
+    }
+
+    fn update(&mut self, f: &dyn Factor) -> Result<(), EstimatorError> {
+        let Some((key, _)) = self.current else {
+            return Err(failed(f, "no current state"));
+        };
+        let x: SE2 = *self.values.get::<SE2, 3>(key)?;
+        let eval = f.evaluate(&self.values, true)?;
+        let h = eval
+            .jacobians
+            .first()
+            .ok_or_else(|| failed(f, "no Jacobian"))?;
+        let c = f.noise().covariance();
+        let m = eval.residual.len();
+        let is_gnss = self.config.gnss.factors.iter().any(|n| n == f.name());
+        let use_cross = is_gnss && !self.config.ignore_cross_covariance;
+        let b = if use_cross {
+            self.cross.for_fix(3, m).map_err(|e| failed(f, e))?
+        } else {
+            DMatrix::zeros(3, m)
+        };
+        let a = self
+            .covariances
+            .get(&key)
+            .ok_or_else(|| failed(f, "no covariance for the current state"))?;
+        let innovation = -&eval.residual;
+        let fused = fuse_observed(a, &b, &c, h, &innovation).map_err(|e| failed(f, e))?;
+        if let (true, Some(gate)) = (is_gnss, &self.config.gate) {
+            let d2 = fused
+                .innovation_covariance
+                .clone()
+                .cholesky()
+                .map(|ch| innovation.dot(&ch.solve(&innovation)))
+                .unwrap_or(f64::INFINITY);
+            if d2 > gate.chi2 {
+                self.counters.gated += 1;
+                return Ok(());
+            }
+        }
+        let step = Vector3::from_column_slice(fused.step.as_slice());
+        self.values.insert(key, x.plus(&step));
+        if use_cross {
+            self.cross
+                .after_fix(&fused.gain, h, &b, &c)
+                .map_err(|e| failed(f, e))?;
+        } else {
+            self.cross
+                .after_independent_update(&fused.gain, h)
+                .map_err(|e| failed(f, e))?;
+        }
+        self.covariances.insert(key, fused.covariance);
+        if is_gnss {
+            self.counters.gnss_fixes += 1;
+        } else {
+            self.counters.other_updates += 1;
+        }
+        Ok(())
+    }
+}
+
+impl Estimator for CorrelatedFusion {
+    fn name(&self) -> &str {
+        "correlated_fusion"
+    }
+
+    fn add(&mut self, stamp: f64, output: SensorOutput) -> Result<(), EstimatorError> {
+        for (key, value) in output.initial {
+            if !self.values.contains(key) {
+                self.values.insert_dyn(key, value);
+            }
+        }
+        for f in output.factors {
+            self.add_factor(f, stamp)?;
+        }
+        Ok(())
+    }
+
+    fn current(&self) -> &Values {
+        &self.values
+    }
+
+    fn finish(&mut self, timeline: &Timeline) -> Result<Estimate, EstimatorError> {
+        let mut estimate = Estimate::default();
+        for (&key, cov) in &self.covariances {
+            let x: SE2 = *self.values.get::<SE2, 3>(key)?;
+            estimate.values.insert(key, x);
+            estimate.covariances.insert(key, cov.clone());
+        }
+        let pending: usize = self.pending.values().map(Vec::len).sum();
+        let c = self.counters;
+        let metrics = &mut estimate.metrics;
+        metrics.insert("states".into(), self.covariances.len().into());
+        metrics.insert("timeline_states".into(), timeline.len().into());
+        metrics.insert("predictions".into(), c.predictions.into());
+        metrics.insert("gnss_fixes".into(), c.gnss_fixes.into());
+        metrics.insert("gated".into(), c.gated.into());
+        metrics.insert("other_updates".into(), c.other_updates.into());
+        metrics.insert("dropped_factors".into(), (c.dropped + pending).into());
+        metrics.insert("tau".into(), self.cross.tau().into());
+        Ok(estimate)
+    }
+}
