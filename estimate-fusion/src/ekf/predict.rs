@@ -134,18 +134,27 @@ impl Ekf {
                 self.introduce_done(n, stamp, &mut pending, &mut new_state);
                 continue;
             }
-            if let Some(sigma) = self.settings.initial_sigma.clone() {
+            // States take the configured prior first; named (augmented) variables are
+            // initialised from their own unary factor first.
+            let by_prior = |ekf: &mut Self, capture: &mut Option<Capture>| -> Result<bool, EstimatorError> {
+                let Some(sigma) = ekf.settings.initial_sigma.clone() else {
+                    return Ok(false);
+                };
                 if is_state(n) {
-                    self.begin_capture(&mut capture, n);
+                    ekf.begin_capture(capture, n);
                 }
-                self.introduce_prior(n, &sigma, capture.as_mut())?;
-                self.counters.priors += 1;
+                ekf.introduce_prior(n, &sigma, capture.as_mut())?;
+                ekf.counters.priors += 1;
+                Ok(true)
+            };
+            if is_state(n) && by_prior(self, &mut capture)? {
                 self.introduce_done(n, stamp, &mut pending, &mut new_state);
                 continue;
             }
-            let unary = factors.iter().enumerate().find(|(i, f)| {
-                !used[*i] && f.keys() == [n]
-            });
+            let unary = factors
+                .iter()
+                .enumerate()
+                .find(|(i, f)| !used[*i] && f.keys() == [n]);
             if let Some((i, f)) = unary {
                 if is_state(n) {
                     self.begin_capture(&mut capture, n);
@@ -158,12 +167,20 @@ impl Ekf {
                         continue;
                     }
                     Err(NotIntroduced::Keep(detail) | NotIntroduced::Reject(_, detail)) => {
+                        if !is_state(n) && by_prior(self, &mut capture)? {
+                            self.introduce_done(n, stamp, &mut pending, &mut new_state);
+                            continue;
+                        }
                         return Err(EstimatorError::InvalidProblem(format!(
                             "variable {n} at t = {stamp} s: its unary factor {} cannot initialise it ({detail}) and there is no `initial_sigma` prior",
                             f.name()
                         )));
                     }
                 }
+            }
+            if !is_state(n) && by_prior(self, &mut capture)? {
+                self.introduce_done(n, stamp, &mut pending, &mut new_state);
+                continue;
             }
             self.current.remove(n);
             return Err(EstimatorError::InvalidProblem(format!(
