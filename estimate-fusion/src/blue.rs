@@ -126,9 +126,14 @@ pub(crate) fn cholesky(
 
 /// The inverse of a symmetric positive-definite matrix by Cholesky solves (`L Lᵀ X = I`),
 /// symmetrised.
-pub(crate) fn spd_inverse(m: &DMatrix<f64>, what: &'static str) -> Result<DMatrix<f64>, FusionError> {
+pub(crate) fn spd_inverse(
+    m: &DMatrix<f64>,
+    what: &'static str,
+) -> Result<DMatrix<f64>, FusionError> {
     let chol = cholesky(m, what)?;
-    Ok(symmetrise(&chol.solve(&DMatrix::identity(m.nrows(), m.nrows()))))
+    Ok(symmetrise(
+        &chol.solve(&DMatrix::identity(m.nrows(), m.nrows())),
+    ))
 }
 
 /// The BLUE of one state of dimension `n` from N estimates `z_i` (each of length `n`) whose

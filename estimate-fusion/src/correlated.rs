@@ -272,7 +272,9 @@ pub fn innovation_covariance(
 ) -> Result<DMatrix<f64>, FusionError> {
     check_observed(a, b, c, h)?;
     let hb = h * b;
-    Ok(symmetrise(&(h * a * h.transpose() + c - &hb - hb.transpose())))
+    Ok(symmetrise(
+        &(h * a * h.transpose() + c - &hb - hb.transpose()),
+    ))
 }
 
 /// `cov[P^f] = A − K (A Hᵀ − B)ᵀ − (A Hᵀ − B) Kᵀ + K S Kᵀ` for any gain `K` (eq. 14 extended to

@@ -107,17 +107,31 @@ impl CorrelatedFusionConfig {
     /// # Errors
     /// `(field, expected)` for a non-positive `tau`, initial sigma or gate.
     pub fn estimator(&self) -> Result<CorrelatedFusion, (&'static str, String)> {
-        let cross = GaussMarkovCrossCovariance::new(self.gnss.tau)
-            .map_err(|_| ("gnss.tau", format!("a positive time in seconds, not {}", self.gnss.tau)))?;
-        if self.initial_sigmas.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+        let cross = GaussMarkovCrossCovariance::new(self.gnss.tau).map_err(|_| {
+            (
+                "gnss.tau",
+                format!("a positive time in seconds, not {}", self.gnss.tau),
+            )
+        })?;
+        if self
+            .initial_sigmas
+            .iter()
+            .any(|s| !(s.is_finite() && *s > 0.0))
+        {
             return Err((
                 "initial_sigmas",
-                format!("three positive standard deviations, not {:?}", self.initial_sigmas),
+                format!(
+                    "three positive standard deviations, not {:?}",
+                    self.initial_sigmas
+                ),
             ));
         }
         if let Some(gate) = &self.gate {
             if !(gate.chi2.is_finite() && gate.chi2 > 0.0) {
-                return Err(("gate.chi2", format!("a positive threshold, not {}", gate.chi2)));
+                return Err((
+                    "gate.chi2",
+                    format!("a positive threshold, not {}", gate.chi2),
+                ));
             }
         }
         Ok(CorrelatedFusion {
@@ -206,7 +220,11 @@ impl CorrelatedFusion {
         let s = self.config.initial_sigmas;
         self.covariances.insert(
             key,
-            DMatrix::from_diagonal(&DVector::from_vec(vec![s[0] * s[0], s[1] * s[1], s[2] * s[2]])),
+            DMatrix::from_diagonal(&DVector::from_vec(vec![
+                s[0] * s[0],
+                s[1] * s[1],
+                s[2] * s[2],
+            ])),
         );
         self.current = Some((key, stamp));
         self.flush_pending(key)
@@ -223,31 +241,27 @@ impl CorrelatedFusion {
 
     fn add_factor(&mut self, f: Box<dyn Factor>, stamp: f64) -> Result<(), EstimatorError> {
         match *f.keys() {
-            [key] => {
-                match self.current {
-                    None => {
-                        self.initialise(key, Some(stamp))?;
-                        self.update(f.as_ref())
-                    }
-                    Some((cur, _)) if cur == key => self.update(f.as_ref()),
-                    Some(_) if self.passed.contains(&key) => {
-                        self.counters.dropped += 1;
-                        Ok(())
-                    }
-                    Some(_) => {
-                        self.pending.entry(key).or_default().push(f);
-                        Ok(())
-                    }
+            [key] => match self.current {
+                None => {
+                    self.initialise(key, Some(stamp))?;
+                    self.update(f.as_ref())
                 }
-            }
+                Some((cur, _)) if cur == key => self.update(f.as_ref()),
+                Some(_) if self.passed.contains(&key) => {
+                    self.counters.dropped += 1;
+                    Ok(())
+                }
+                Some(_) => {
+                    self.pending.entry(key).or_default().push(f);
+                    Ok(())
+                }
+            },
             [a, b] => {
                 if self.current.is_none() {
                     self.initialise(a, None)?;
                 }
                 match self.current {
-                    Some((cur, cur_stamp))
-                        if cur == a && !self.passed.contains(&b) && b != a =>
-                    {
+                    Some((cur, cur_stamp)) if cur == a && !self.passed.contains(&b) && b != a => {
                         self.predict(f.as_ref(), a, b, cur_stamp, stamp)
                     }
                     _ => {
@@ -305,7 +319,8 @@ impl CorrelatedFusion {
         }
         local.insert(b, xb);
         let eval = f.evaluate(&local, true)?;
-        if !converged && !(eval.residual.norm() < 1e-9) {
+        if !converged && eval.residual.norm().partial_cmp(&1e-9) != Some(core::cmp::Ordering::Less)
+        {
             return Err(failed(
                 f,
                 format!(

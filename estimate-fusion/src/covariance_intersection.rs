@@ -97,7 +97,9 @@ impl Sources {
             // tr P = tr (info⁻¹).
             Criterion::Trace => chol.solve(&DMatrix::identity(self.n, self.n)).trace(),
             // log det P = −log det info = −2 Σ log Lᵢᵢ.
-            Criterion::Determinant => -2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>(),
+            Criterion::Determinant => {
+                -2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>()
+            }
         }
     }
 }
@@ -128,7 +130,10 @@ fn golden_section(mut f: impl FnMut(f64) -> f64) -> f64 {
     // The optimum may sit on the boundary (one source dominates).
     [(0.0, f(0.0)), (1.0, f(1.0)), (mid, f(mid))]
         .into_iter()
-        .fold((mid, f64::INFINITY), |best, (t, v)| if v < best.1 { (t, v) } else { best })
+        .fold(
+            (mid, f64::INFINITY),
+            |best, (t, v)| if v < best.1 { (t, v) } else { best },
+        )
         .0
 }
 

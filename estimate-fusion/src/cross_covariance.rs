@@ -86,7 +86,12 @@ impl GaussMarkovCrossCovariance {
         match &self.d {
             None => Ok(DMatrix::zeros(n, m)),
             Some(d) => {
-                check_shape(d, n, m, "GNSS cross-covariance (fixes of different dimensions?)")?;
+                check_shape(
+                    d,
+                    n,
+                    m,
+                    "GNSS cross-covariance (fixes of different dimensions?)",
+                )?;
                 Ok(d.clone())
             }
         }

@@ -92,6 +92,9 @@ fn increment_covariance(xi: &Vector3<f64>) -> Matrix3<f64> {
     jr * j * s * j.transpose() * jr.transpose()
 }
 
+/// Per-run error columns at one step: odometry-predicted, GNSS, fused.
+type Columns = (Vec<Vector3<f64>>, Vec<Vector2<f64>>, Vec<Vector3<f64>>);
+
 struct Record {
     /// Per step: the odometry-predicted error (3), the GNSS error (2), the fused error (3).
     e_od: Vec<Vector3<f64>>,
@@ -169,7 +172,9 @@ fn simulate(seed: u64) -> [Record; 2] {
         let q = increment_covariance(&xi_meas);
         // The GNSS error: first-order Gauss-Markov.
         g = g * rho
-            + Vector2::new(gauss(&mut rng), gauss(&mut rng)) * SIGMA_GNSS * (1.0 - rho * rho).sqrt();
+            + Vector2::new(gauss(&mut rng), gauss(&mut rng))
+                * SIGMA_GNSS
+                * (1.0 - rho * rho).sqrt();
         let z = truth.translation() + g;
         let fix = !OUTAGE.contains(&k);
         for (f, rec) in filters.iter_mut().zip(&mut records) {
@@ -194,8 +199,11 @@ fn simulate(seed: u64) -> [Record; 2] {
                     .unwrap_or_else(|| DMatrix::zeros(3, 2)),
             );
             if fix {
-                f.add(t, SensorOutput::new().with_factor(gnss_factor(k, z, SIGMA_GNSS)))
-                    .unwrap();
+                f.add(
+                    t,
+                    SensorOutput::new().with_factor(gnss_factor(k, z, SIGMA_GNSS)),
+                )
+                .unwrap();
             }
             let x_f: SE2 = *f.current().get(key(k)).unwrap();
             rec.e_f.push(x_f.minus(&truth));
@@ -243,7 +251,7 @@ fn monte_carlo_cross_covariance_and_fused_covariance() {
         "step  fix |  ‖B_k‖   rel.err(B) | tr P^f  tr emp  rel.err(P) | naive: tr P claimed  tr emp  ratio"
     );
     for k in 0..=STEPS {
-        let col = |filter: usize| -> (Vec<Vector3<f64>>, Vec<Vector2<f64>>, Vec<Vector3<f64>>) {
+        let col = |filter: usize| -> Columns {
             (
                 runs.iter().map(|r| r[filter].e_od[k]).collect(),
                 runs.iter().map(|r| r[filter].gnss[k]).collect(),
@@ -301,7 +309,14 @@ fn monte_carlo_cross_covariance_and_fused_covariance() {
 #[test]
 fn registered_with_an_example_that_builds() {
     let info = estimate_core::find(estimate_core::Role::Estimator, "correlated_fusion").unwrap();
-    let first = info.example.as_object().unwrap().keys().next().unwrap().clone();
+    let first = info
+        .example
+        .as_object()
+        .unwrap()
+        .keys()
+        .next()
+        .unwrap()
+        .clone();
     assert_eq!(first, "type");
     let config: Box<dyn EstimatorConfig> = serde_json::from_value(info.example.clone()).unwrap();
     assert!(config.build(&BuildContext::default()).is_ok());
@@ -360,11 +375,15 @@ fn fuses_through_the_estimator_trait_with_outage_gate_and_pending_fixes() {
             out = out.with_factor(gnss_factor(k, Vector2::new(t + 30.0, 0.0), 0.4));
         }
         est.add(t, out).unwrap();
-        est.add(t, SensorOutput::new().with_factor(odometry(k, 1.0))).unwrap();
+        est.add(t, SensorOutput::new().with_factor(odometry(k, 1.0)))
+            .unwrap();
     }
     // A late fix on a passed state is dropped, not an error.
-    est.add(21.0, SensorOutput::new().with_factor(gnss_factor(3, Vector2::new(3.0, 0.0), 0.4)))
-        .unwrap();
+    est.add(
+        21.0,
+        SensorOutput::new().with_factor(gnss_factor(3, Vector2::new(3.0, 0.0), 0.4)),
+    )
+    .unwrap();
     let result = est.finish(&Timeline::new()).unwrap();
     assert_eq!(result.values.len(), 21);
     assert_eq!(result.covariances.len(), 21);
@@ -384,12 +403,18 @@ fn fuses_through_the_estimator_trait_with_outage_gate_and_pending_fixes() {
 fn bad_problems_are_typed_errors() {
     let mut est = CorrelatedFusionConfig::new(30.0).estimator().unwrap();
     // No initial guess for the first state.
-    let e = est.add(0.0, SensorOutput::new().with_factor(gnss_factor(0, Vector2::zeros(), 0.4)));
+    let e = est.add(
+        0.0,
+        SensorOutput::new().with_factor(gnss_factor(0, Vector2::zeros(), 0.4)),
+    );
     assert!(e.is_err());
     // A state of another type.
     let mut est = CorrelatedFusionConfig::new(30.0).estimator().unwrap();
     let out = SensorOutput::new()
-        .with_initial(key(0), Box::new(Erased(estimate_manifold::R2::new(Vector2::zeros()))))
+        .with_initial(
+            key(0),
+            Box::new(Erased(estimate_manifold::R2::new(Vector2::zeros()))),
+        )
         .with_factor(gnss_factor(0, Vector2::zeros(), 0.4));
     assert!(est.add(0.0, out).is_err());
 }

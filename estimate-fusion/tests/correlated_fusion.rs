@@ -44,7 +44,11 @@ fn zero_cross_covariance_gives_the_kalman_gain() {
             let b = DMatrix::zeros(n, n);
             let g = correlated::gain(&a, &b, &c).unwrap();
             let kalman = (&a + &c).lu().solve(&a.transpose()).unwrap().transpose(); // A (A+C)⁻¹
-            assert!((&g - &kalman).norm() < 1e-12, "n={n}: {}", (&g - &kalman).norm());
+            assert!(
+                (&g - &kalman).norm() < 1e-12,
+                "n={n}: {}",
+                (&g - &kalman).norm()
+            );
         }
     }
 }
@@ -127,7 +131,10 @@ fn uncorrelated_n_source_blue_is_the_sequential_kalman_update() {
                 x = &x + &k * (&zs[i] - &x);
                 p = (DMatrix::identity(n, n) - &k) * &p;
             }
-            assert!((&fused.mean - &x).norm() < 1e-12 * (1.0 + x.norm()), "n={n} N={count}");
+            assert!(
+                (&fused.mean - &x).norm() < 1e-12 * (1.0 + x.norm()),
+                "n={n} N={count}"
+            );
             assert!((&fused.covariance - &p).norm() < 1e-12 * (1.0 + p.norm()));
         }
     }
@@ -208,17 +215,26 @@ fn typed_errors() {
     // NaN.
     let mut nan = DMatrix::<f64>::identity(4, 4);
     nan[(1, 2)] = f64::NAN;
-    assert!(matches!(blue::fuse(&z, &nan), Err(FusionError::NonFinite { .. })));
+    assert!(matches!(
+        blue::fuse(&z, &nan),
+        Err(FusionError::NonFinite { .. })
+    ));
     // Dimension.
     assert!(matches!(
         blue::fuse(&z, &DMatrix::identity(3, 3)),
         Err(FusionError::Dimension { .. })
     ));
     assert!(matches!(
-        blue::fuse(&[DVector::zeros(2), DVector::zeros(3)], &DMatrix::identity(5, 5)),
+        blue::fuse(
+            &[DVector::zeros(2), DVector::zeros(3)],
+            &DMatrix::identity(5, 5)
+        ),
         Err(FusionError::Dimension { .. })
     ));
-    assert!(matches!(blue::fuse(&[], &DMatrix::identity(0, 0)), Err(FusionError::Empty)));
+    assert!(matches!(
+        blue::fuse(&[], &DMatrix::identity(0, 0)),
+        Err(FusionError::Empty)
+    ));
     // A joint covariance that is not PD although the blocks are (|correlation| > 1).
     let a = DMatrix::identity(2, 2);
     let b = DMatrix::identity(2, 2) * 2.0;

@@ -44,7 +44,12 @@ fn ci_is_consistent_for_any_correlation() {
                     .collect();
                 let sources: Vec<_> = covs
                     .iter()
-                    .map(|c| (DVector::from_fn(n, |_, _| rng.sample(StandardNormal)), c.clone()))
+                    .map(|c| {
+                        (
+                            DVector::from_fn(n, |_, _| rng.sample(StandardNormal)),
+                            c.clone(),
+                        )
+                    })
                     .collect();
                 let ci = intersect(&sources, criterion).unwrap();
                 let s: f64 = ci.weights.iter().sum();
@@ -115,7 +120,11 @@ fn reduces_to_the_better_source_when_the_other_is_uninformative() {
             vec![useless.clone(), good.clone(), useless.clone()],
         ] {
             let ci = intersect(&sources, criterion).unwrap();
-            assert!((&ci.mean - &good.0).norm() < 1e-6, "{criterion:?}: {}", ci.mean);
+            assert!(
+                (&ci.mean - &good.0).norm() < 1e-6,
+                "{criterion:?}: {}",
+                ci.mean
+            );
             assert!((&ci.covariance - &good.1).norm() < 1e-6 * good.1.norm());
         }
     }
@@ -123,7 +132,10 @@ fn reduces_to_the_better_source_when_the_other_is_uninformative() {
 
 #[test]
 fn typed_errors() {
-    assert!(matches!(intersect(&[], Criterion::Trace), Err(FusionError::Empty)));
+    assert!(matches!(
+        intersect(&[], Criterion::Trace),
+        Err(FusionError::Empty)
+    ));
     let a = (DVector::zeros(2), DMatrix::identity(2, 2));
     let bad = (DVector::zeros(2), -DMatrix::identity(2, 2));
     assert!(matches!(
