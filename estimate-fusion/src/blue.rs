@@ -48,6 +48,12 @@ pub enum FusionError {
         /// Which matrix.
         what: &'static str,
     },
+    /// A covariance that must be symmetric is not (beyond `1e-9` relative to its largest entry).
+    #[error("{what} is not symmetric")]
+    NotSymmetric {
+        /// Which matrix.
+        what: &'static str,
+    },
     /// A square matrix that must be invertible is singular.
     #[error("{what} is singular")]
     Singular {
@@ -111,14 +117,18 @@ pub(crate) fn symmetrise(m: &DMatrix<f64>) -> DMatrix<f64> {
     (m + m.transpose()) * 0.5
 }
 
-/// The Cholesky factorisation of a symmetric positive-definite matrix (its symmetric part),
-/// after checking it is square and finite.
+/// The Cholesky factorisation of a symmetric positive-definite matrix (of its symmetric part),
+/// after checking it is square, finite and symmetric to `1e-9` relative.
 pub(crate) fn cholesky(
     m: &DMatrix<f64>,
     what: &'static str,
 ) -> Result<nalgebra::Cholesky<f64, nalgebra::Dyn>, FusionError> {
     check_shape(m, m.nrows(), m.nrows(), what)?;
     check_finite_matrix(m, what)?;
+    let scale = m.amax();
+    if (m - m.transpose()).amax() > 1e-9 * scale {
+        return Err(FusionError::NotSymmetric { what });
+    }
     symmetrise(m)
         .cholesky()
         .ok_or(FusionError::NotPositiveDefinite { what })
@@ -146,8 +156,8 @@ pub(crate) fn spd_inverse(
 ///
 /// # Errors
 /// [`FusionError::Empty`], [`FusionError::Dimension`] (estimates of different lengths, `joint`
-/// not `Nn × Nn`), [`FusionError::NonFinite`], [`FusionError::NotPositiveDefinite`] (`joint` or
-/// the fused information).
+/// not `Nn × Nn`), [`FusionError::NonFinite`], [`FusionError::NotSymmetric`],
+/// [`FusionError::NotPositiveDefinite`] (`joint` or the fused information).
 ///
 /// # Example
 /// ```

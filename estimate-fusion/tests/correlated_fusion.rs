@@ -241,6 +241,48 @@ fn typed_errors() {
     assert!(correlated::gain(&a, &b, &a).is_err());
     let e = correlated::fuse(&DVector::zeros(3), &a, &DVector::zeros(2), &a, &b);
     assert!(matches!(e, Err(FusionError::Dimension { .. })));
+    // Not symmetric.
+    let mut asym = DMatrix::<f64>::identity(4, 4);
+    asym[(0, 3)] = 0.1;
+    assert!(matches!(blue::fuse(&z, &asym), Err(FusionError::NotSymmetric { .. })));
     // Errors display a message.
     assert!(!blue::fuse(&z, &bad).unwrap_err().to_string().is_empty());
+}
+
+/// The tracker of `cross_covariance` chained over one step with a fix at every step is the
+/// recursion of EQUATIONS.md: `B_k = J_k [(I − G_{k−1}) ρ B_{k−1} + G_{k−1} ρ C_{k−1}]`.
+#[test]
+fn cross_covariance_tracker_is_the_equations_recursion() {
+    use estimate_fusion::GaussMarkovCrossCovariance;
+    let mut rng = StdRng::seed_from_u64(8);
+    let tau = 30.0f64;
+    let dt = 1.0f64;
+    let rho = (-dt / tau).exp();
+    let mut tracker = GaussMarkovCrossCovariance::new(tau).unwrap();
+    let identity = DMatrix::<f64>::identity(3, 3);
+    let mut b_prev = DMatrix::<f64>::zeros(3, 3);
+    let mut a = random_spd(&mut rng, 3);
+    for step in 0..10 {
+        let c = random_spd(&mut rng, 3);
+        let b_used = tracker.for_fix(3, 3).unwrap();
+        assert!((&b_used - &b_prev).norm() < 1e-12 * (1.0 + b_prev.norm()), "step {step}");
+        // The recursion holds for any gain; take the Kalman one (always defined here).
+        let g = correlated::gain(&a, &DMatrix::zeros(3, 3), &c).unwrap();
+        tracker.after_fix(&g, &identity, &b_used, &c).unwrap();
+        let j = random_matrix(&mut rng, 3, 3) * 0.3 + &identity;
+        tracker.propagate(&j, dt).unwrap();
+        let expected = &j * ((&identity - &g) * &b_used * rho + &g * &c * rho);
+        b_prev = expected;
+        let p_f = correlated::fused_covariance(&a, &DMatrix::zeros(3, 3), &c, &g).unwrap();
+        a = &j * p_f * j.transpose() + &identity * 0.01;
+    }
+    // Across an outage the correlation decays as e^{−elapsed/τ}.
+    let before = tracker.current().unwrap().clone();
+    for _ in 0..5 {
+        tracker.propagate(&identity, 2.0).unwrap();
+    }
+    let after = tracker.current().unwrap();
+    assert!((after - &before * (-10.0 / tau).exp()).norm() < 1e-12);
+    assert!(GaussMarkovCrossCovariance::new(0.0).is_err());
+    assert!(GaussMarkovCrossCovariance::new(f64::NAN).is_err());
 }
