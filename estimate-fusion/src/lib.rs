@@ -8,6 +8,20 @@
 //!
 //! Status: the backends arrive with the project's fusion issue; this crate is empty until then.
 
+// Correlated probabilistic fusion (Mirats Tur & Albores Borja 2007), its N-source BLUE and
+// covariance intersection.
+pub mod blue;
+pub mod correlated;
+mod correlated_estimator;
+pub mod covariance_intersection;
+pub mod cross_covariance;
+
+pub use blue::{Fused, FusionError};
+pub use correlated_estimator::{
+    CorrelatedFusion, CorrelatedFusionConfig, GateConfig, GnssCorrelationConfig,
+};
+pub use cross_covariance::GaussMarkovCrossCovariance;
+
 // The error-state EKF on manifold states, its innovation gate and the RTS smoother.
 pub mod ekf;
 pub mod gating;
