@@ -195,6 +195,20 @@ impl Ekf {
             self.finish_capture(c, n);
         }
 
+        // The old states leave the filter now, unless an update of this `add` still reads one.
+        if let Some(n) = new_state {
+            let still_read: Vec<Key> = factors
+                .iter()
+                .zip(&used)
+                .filter(|(_, u)| !**u)
+                .flat_map(|(f, _)| f.keys().iter().copied())
+                .filter(|k| is_state(*k) && *k != n)
+                .collect();
+            if still_read.is_empty() {
+                self.marginalise_states_except(n);
+            }
+        }
+
         // Updates.
         for (i, f) in factors.iter().enumerate() {
             if used[i] {
@@ -325,7 +339,11 @@ impl Ekf {
                 Ok(e) => e,
                 Err(e) => {
                     restore(self);
-                    return Err(NotIntroduced::Reject(RejectReason::Invalid, e.to_string()));
+                    let reason = match e {
+                        estimate_core::FactorError::NonFinite { .. } => RejectReason::NonFinite,
+                        _ => RejectReason::Invalid,
+                    };
+                    return Err(NotIntroduced::Reject(reason, e.to_string()));
                 }
             };
             let finite = eval.residual.iter().all(|v| v.is_finite())

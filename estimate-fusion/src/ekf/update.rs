@@ -1,7 +1,7 @@
 //! The measurement update from any factor on filter variables: gating, robust reweighting,
 //! the (iterated) EKF step in Joseph form, and the covariance reset.
 
-use estimate_core::{Evaluation, Factor};
+use estimate_core::{Evaluation, Factor, FactorError};
 use estimate_manifold::DynManifold;
 use nalgebra::{DMatrix, DVector};
 
@@ -35,7 +35,11 @@ impl Ekf {
                 Ok(e) => e,
                 Err(e) => {
                     self.restore_prior(&prior);
-                    self.reject(stamp, f, None, RejectReason::Invalid, e.to_string());
+                    let reason = match e {
+                        FactorError::NonFinite { .. } => RejectReason::NonFinite,
+                        _ => RejectReason::Invalid,
+                    };
+                    self.reject(stamp, f, None, reason, e.to_string());
                     return false;
                 }
             };
