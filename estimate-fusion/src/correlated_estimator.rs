@@ -28,6 +28,11 @@
 //! counted in the `dropped_factors` metric. Robust kernels are ignored (a robust update against
 //! multipath is future work). The first state starts at its initial guess with covariance
 //! `diag(initial_sigmas)²`.
+//!
+//! First-order choices: the fused covariance is kept in the tangent space of the odometry
+//! estimate (no reset Jacobian for the move `X ← X ⊕ K ν`, as in a standard error-state EKF),
+//! and all GNSS factors are fixes of *one* Gauss-Markov error process (two receivers with
+//! independent errors would need one tracker each).
 
 use std::collections::{BTreeMap, BTreeSet};
 
