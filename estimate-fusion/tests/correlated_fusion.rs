@@ -244,7 +244,10 @@ fn typed_errors() {
     // Not symmetric.
     let mut asym = DMatrix::<f64>::identity(4, 4);
     asym[(0, 3)] = 0.1;
-    assert!(matches!(blue::fuse(&z, &asym), Err(FusionError::NotSymmetric { .. })));
+    assert!(matches!(
+        blue::fuse(&z, &asym),
+        Err(FusionError::NotSymmetric { .. })
+    ));
     // Errors display a message.
     assert!(!blue::fuse(&z, &bad).unwrap_err().to_string().is_empty());
 }
@@ -265,7 +268,10 @@ fn cross_covariance_tracker_is_the_equations_recursion() {
     for step in 0..10 {
         let c = random_spd(&mut rng, 3);
         let b_used = tracker.for_fix(3, 3).unwrap();
-        assert!((&b_used - &b_prev).norm() < 1e-12 * (1.0 + b_prev.norm()), "step {step}");
+        assert!(
+            (&b_used - &b_prev).norm() < 1e-12 * (1.0 + b_prev.norm()),
+            "step {step}"
+        );
         // The recursion holds for any gain; take the Kalman one (always defined here).
         let g = correlated::gain(&a, &DMatrix::zeros(3, 3), &c).unwrap();
         tracker.after_fix(&g, &identity, &b_used, &c).unwrap();
