@@ -30,10 +30,11 @@
 //! a random walk (constant position): `X_n = X_prev ⊕ w`, `w ~ N(0, Q Δt)`, `Q` the configured
 //! `process_noise` (variance per second of each tangent component) and `Δt` the stamp
 //! difference; the new state starts at `X_prev` (the initial guess is not used, having no
-//! Jacobian to propagate). A variable nothing else introduces (the first state, an augmented
-//! bias without a prior factor) gets the prior `N(initial guess, diag(initial_sigma²))`, or,
-//! without `initial_sigma`, is initialised from a unary factor with an invertible Jacobian
-//! (`δ = −J⁻¹ w`, covariance `J⁻¹ R J⁻ᵀ`).
+//! Jacobian to propagate). A state nothing else introduces (the first one) gets the prior
+//! `N(initial guess, diag(initial_sigma²))`, or, without `initial_sigma`, is initialised from a
+//! unary factor on it with an invertible Jacobian (Gauss-Newton to `r = 0`, covariance
+//! `J⁻¹ R J⁻ᵀ`). An augmented (named, `n*`) variable tries its unary factor first and the prior
+//! second. Anything else is an [`EstimatorError::InvalidProblem`] naming the settings to add.
 //!
 //! **Update from any factor** on variables in the filter: the raw residual `r`, the Jacobian
 //! `H` stacked over the factor's keys into the joint layout, `R` from the noise model;
@@ -71,7 +72,7 @@
 //! use estimate_core::{BetweenResidual, BinaryFactor, Diagonal, Estimator, Key, PriorResidual,
 //!     SensorOutput, Timeline, UnaryFactor};
 //! use estimate_fusion::{Ekf, EkfConfig};
-//! use estimate_manifold::{Erased, SE2};
+//! use estimate_manifold::{Erased, LieGroup, SE2};
 //!
 //! let config = EkfConfig { initial_sigma: Some(vec![0.1]), ..EkfConfig::default() };
 //! let mut ekf = Ekf::new(&config)?;
@@ -97,6 +98,7 @@
 //! ```
 
 mod config;
+pub mod kalman;
 mod layout;
 mod predict;
 mod replay;
@@ -214,7 +216,11 @@ impl Ekf {
     #[must_use]
     pub fn marginal(&self, key: Key) -> Option<DMatrix<f64>> {
         match self.layout.find(key) {
-            Some(s) => Some(self.cov.view((s.offset, s.offset), (s.dim, s.dim)).into_owned()),
+            Some(s) => Some(
+                self.cov
+                    .view((s.offset, s.offset), (s.dim, s.dim))
+                    .into_owned(),
+            ),
             None => self.marginals.get(&key).cloned(),
         }
     }
@@ -296,7 +302,10 @@ impl Ekf {
             return;
         }
         for s in &drop {
-            let block = self.cov.view((s.offset, s.offset), (s.dim, s.dim)).into_owned();
+            let block = self
+                .cov
+                .view((s.offset, s.offset), (s.dim, s.dim))
+                .into_owned();
             self.marginals.insert(s.key, block);
         }
         let (layout, rows) = self.layout.retain(|k| !drop.iter().any(|s| s.key == k));
@@ -328,7 +337,10 @@ impl Ekf {
             Value::Array(self.rejections.iter().map(Rejection::to_json).collect()),
         );
         m.insert("smoothed".into(), smoothed.into());
-        m.insert("states".into(), self.known.keys().filter(|k| is_state(**k)).count().into());
+        m.insert(
+            "states".into(),
+            self.known.keys().filter(|k| is_state(**k)).count().into(),
+        );
         m.insert("filter_dim".into(), self.layout.dim().into());
     }
 }

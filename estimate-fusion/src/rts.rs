@@ -98,32 +98,42 @@ pub fn smooth(
         let ps_next = crate::ekf::select_square(&next.cov, &rows);
         // Δ = x_{k+1}^s ⊖ x̂_{k+1|k}.
         let mut delta = DVector::zeros(step.predicted_layout.dim());
-        for (s, pred) in step.predicted_layout.slots().iter().zip(&step.predicted_values) {
+        for (s, pred) in step
+            .predicted_layout
+            .slots()
+            .iter()
+            .zip(&step.predicted_values)
+        {
             let smoothed = next
                 .values
                 .get(&s.key)
                 .ok_or_else(|| EstimatorError::Failed(format!("RTS: no smoothed {}", s.key)))?;
             smoothed
-                .minus_into(pred.as_ref(), &mut delta.as_mut_slice()[s.offset..s.offset + s.dim])
+                .minus_into(
+                    pred.as_ref(),
+                    &mut delta.as_mut_slice()[s.offset..s.offset + s.dim],
+                )
                 .map_err(|e| EstimatorError::Failed(format!("RTS: {e}")))?;
         }
         // G = P_k Fᵀ P_{k+1|k}⁻¹ = (P_{k+1|k}⁻¹ F P_k)ᵀ (both covariances symmetric).
         let fp = &step.transition * &step.filtered_cov;
         let solved = match step.predicted_cov.clone().cholesky() {
             Some(c) => c.solve(&fp),
-            None => step
-                .predicted_cov
-                .clone()
-                .lu()
-                .solve(&fp)
-                .ok_or_else(|| EstimatorError::Failed("RTS: singular predicted covariance".into()))?,
+            None => step.predicted_cov.clone().lu().solve(&fp).ok_or_else(|| {
+                EstimatorError::Failed("RTS: singular predicted covariance".into())
+            })?,
         };
         let g = solved.transpose();
         let correction = &g * &delta;
         let mut p = &step.filtered_cov + &g * (ps_next - &step.predicted_cov) * g.transpose();
         crate::ekf::symmetrise(&mut p);
         let mut values = BTreeMap::new();
-        for (s, filtered) in step.filtered_layout.slots().iter().zip(&step.filtered_values) {
+        for (s, filtered) in step
+            .filtered_layout
+            .slots()
+            .iter()
+            .zip(&step.filtered_values)
+        {
             let mut v = filtered.clone_box();
             v.plus_assign(&correction.as_slice()[s.offset..s.offset + s.dim])
                 .map_err(|e| EstimatorError::Failed(format!("RTS: {e}")))?;

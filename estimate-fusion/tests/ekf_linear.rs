@@ -1,7 +1,7 @@
 //! The EKF on a linear-Gaussian model (constant velocity on `Rn<4>` plus a constant `Rn<2>`
 //! observation bias as an augmented variable) against a closed-form Kalman filter and RTS
 //! smoother written here with plain nalgebra on the augmented 6-vector.
-#![allow(clippy::unwrap_used)]
+#![allow(clippy::unwrap_used, clippy::type_complexity)]
 
 #[path = "common/models.rs"]
 mod models;
@@ -33,7 +33,11 @@ impl Residual2<4, 2, 2> for BiasedPosition {
     fn residual(&self, a: &Rn<4>, b: &Rn<2>) -> SVector<f64, 2> {
         a.0.fixed_rows::<2>(0) + b.0 - self.z
     }
-    fn jacobians(&self, _a: &Rn<4>, _b: &Rn<2>) -> Option<(SMatrix<f64, 2, 4>, SMatrix<f64, 2, 2>)> {
+    fn jacobians(
+        &self,
+        _a: &Rn<4>,
+        _b: &Rn<2>,
+    ) -> Option<(SMatrix<f64, 2, 4>, SMatrix<f64, 2, 2>)> {
         let mut h = SMatrix::<f64, 2, 4>::zeros();
         h[(0, 0)] = 1.0;
         h[(1, 1)] = 1.0;
@@ -68,7 +72,10 @@ fn model() -> Model {
     let zs = (0..=STEPS)
         .map(|k| {
             let t = k as f64 * DT;
-            Vector2::new(1.0 + 2.0 * t + 0.3 * (1.7 * t).sin(), -0.5 * t + 0.2 * (2.3 * t).cos())
+            Vector2::new(
+                1.0 + 2.0 * t + 0.3 * (1.7 * t).sin(),
+                -0.5 * t + 0.2 * (2.3 * t).cos(),
+            )
         })
         .collect();
     Model {
@@ -169,10 +176,16 @@ fn run(ekf: &mut Ekf, m: &Model) -> (Timeline, Vec<(DVector<f64>, DMatrix<f64>, 
         match prev {
             None => {
                 out = out
-                    .with_initial(x, Box::new(Erased(Rn::<4>::new(SVector::from_column_slice(m.m0.as_slice())))))
+                    .with_initial(
+                        x,
+                        Box::new(Erased(Rn::<4>::new(SVector::from_column_slice(
+                            m.m0.as_slice(),
+                        )))),
+                    )
                     .with_initial(bias, Box::new(Erased(Rn::<2>::new(Vector2::zeros()))));
                 out.factors.push(Box::new(
-                    UnaryFactor::new(PriorResidual::new(Rn::<2>::new(m.b0)), bias, noise(&m.pb)).unwrap(),
+                    UnaryFactor::new(PriorResidual::new(Rn::<2>::new(m.b0)), bias, noise(&m.pb))
+                        .unwrap(),
                 ));
             }
             Some(p) => {
@@ -192,8 +205,13 @@ fn run(ekf: &mut Ekf, m: &Model) -> (Timeline, Vec<(DVector<f64>, DMatrix<f64>, 
         mean.rows_mut(0, 4).copy_from(&xv.0);
         mean.rows_mut(4, 2).copy_from(&bv.0);
         // The joint covariance of [x_k; b] in the filter.
-        let (px, pb) = (ekf.layout().find(x).unwrap(), ekf.layout().find(bias).unwrap());
-        let rows: Vec<usize> = (px.offset..px.offset + 4).chain(pb.offset..pb.offset + 2).collect();
+        let (px, pb) = (
+            ekf.layout().find(x).unwrap(),
+            ekf.layout().find(bias).unwrap(),
+        );
+        let rows: Vec<usize> = (px.offset..px.offset + 4)
+            .chain(pb.offset..pb.offset + 2)
+            .collect();
         let joint = estimate_fusion::ekf::select_square(ekf.covariance(), &rows);
         per_step.push((mean, joint, ekf.marginal(x).unwrap()));
         prev = Some(x);
@@ -217,7 +235,10 @@ fn linear_gaussian_equals_the_closed_form_kalman_filter() {
         worst.1 = worst.1.max(max_abs(joint, p));
         assert!(max_abs(marginal, &p.view((0, 0), (4, 4)).into_owned()) < 1e-12);
     }
-    eprintln!("linear KF: max |Δmean| = {:.3e}, max |ΔP| = {:.3e}", worst.0, worst.1);
+    eprintln!(
+        "linear KF: max |Δmean| = {:.3e}, max |ΔP| = {:.3e}",
+        worst.0, worst.1
+    );
     assert!(worst.0 < 1e-12 && worst.1 < 1e-12, "{worst:?}");
     // The filter holds only the current state and the bias.
     assert_eq!(ekf.layout().len(), 2);
@@ -240,13 +261,18 @@ fn rts_equals_the_closed_form_smoother() {
         let x: &Rn<4> = estimate.values.get(key).unwrap();
         worst.0 = worst.0.max((x.0 - xs.rows(0, 4)).amax());
         let p = &estimate.covariances[&key];
-        worst.1 = worst.1.max(max_abs(p, &ps.view((0, 0), (4, 4)).into_owned()));
+        worst.1 = worst
+            .1
+            .max(max_abs(p, &ps.view((0, 0), (4, 4)).into_owned()));
     }
     // The constant bias: its smoothed value is the final filtered one.
     let bias = timeline.get_named("position_bias").unwrap();
     let b: &Rn<2> = estimate.values.get(bias).unwrap();
     worst.0 = worst.0.max((b.0 - smoothed[0].0.rows(4, 2)).amax());
-    eprintln!("linear RTS: max |Δmean| = {:.3e}, max |ΔP| = {:.3e}", worst.0, worst.1);
+    eprintln!(
+        "linear RTS: max |Δmean| = {:.3e}, max |ΔP| = {:.3e}",
+        worst.0, worst.1
+    );
     assert!(worst.0 < 1e-10 && worst.1 < 1e-10, "{worst:?}");
     // Smoothing reduces the uncertainty of early states.
     let (_, x0) = timeline.states().next().unwrap();

@@ -56,7 +56,8 @@ fn filterpy_range_bearing() {
     let mut prev = timeline.state_at(0.0).unwrap();
     ekf.add(
         0.0,
-        SensorOutput::new().with_initial(prev, Box::new(Erased(Rn::<3>::new(vector3(&golden["x0"]))))),
+        SensorOutput::new()
+            .with_initial(prev, Box::new(Erased(Rn::<3>::new(vector3(&golden["x0"]))))),
     )
     .unwrap();
     let mut worst = 0.0f64;
@@ -70,11 +71,20 @@ fn filterpy_range_bearing() {
         let t = (k + 1) as f64 * dt;
         let x = timeline.state_at(t).unwrap();
         let u: Vec<f64> = serde_json::from_value(step["u"].clone()).unwrap();
-        let motion = Unicycle { v: u[0], w: u[1], dt };
+        let motion = Unicycle {
+            v: u[0],
+            w: u[1],
+            dt,
+        };
         let guess = *ekf.current().get::<Rn<3>, 3>(prev).unwrap();
         let odo = BinaryFactor::new(motion, prev, x, noise(&q)).unwrap();
-        ekf.add(t, SensorOutput::new().with_factor(odo).with_initial(x, Box::new(Erased(guess))))
-            .unwrap();
+        ekf.add(
+            t,
+            SensorOutput::new()
+                .with_factor(odo)
+                .with_initial(x, Box::new(Erased(guess))),
+        )
+        .unwrap();
         check(&ekf, x, &step["predicted_x"], &step["predicted_p"]);
         let lm = &landmarks[step["landmark"].as_u64().unwrap() as usize];
         let z: Vec<f64> = serde_json::from_value(step["z"].clone()).unwrap();
@@ -82,8 +92,11 @@ fn filterpy_range_bearing() {
             landmark: Vector2::new(lm[0], lm[1]),
             z: Vector2::new(z[0], z[1]),
         };
-        ekf.add(t, SensorOutput::new().with_factor(UnaryFactor::new(rb, x, noise(&r)).unwrap()))
-            .unwrap();
+        ekf.add(
+            t,
+            SensorOutput::new().with_factor(UnaryFactor::new(rb, x, noise(&r)).unwrap()),
+        )
+        .unwrap();
         check(&ekf, x, &step["x"], &step["p"]);
         prev = x;
     }
@@ -95,7 +108,11 @@ fn filterpy_range_bearing() {
 /// One simulated SE(2) run: (NEES per step, NIS per GNSS update).
 fn simulate(seed: u64, steps: usize) -> (Vec<f64>, Vec<(usize, f64)>) {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let q = Matrix3::from_diagonal(&Vector3::new(0.02f64.powi(2), 0.01f64.powi(2), 0.005f64.powi(2)));
+    let q = Matrix3::from_diagonal(&Vector3::new(
+        0.02f64.powi(2),
+        0.01f64.powi(2),
+        0.005f64.powi(2),
+    ));
     let qd = DMatrix::from_fn(3, 3, |i, j| q[(i, j)]);
     let sigma_gnss = 0.5;
     let sigma0 = [0.5, 0.5, 0.05];
@@ -110,7 +127,11 @@ fn simulate(seed: u64, steps: usize) -> (Vec<f64>, Vec<(usize, f64)>) {
     let x0_hat = SE2::new(0.0, 0.0, 0.2);
     let mut truth = sample_gaussian(&x0_hat, &p0, &mut rng).unwrap();
     let mut prev = timeline.state_at(0.0).unwrap();
-    ekf.add(0.0, SensorOutput::new().with_initial(prev, Box::new(Erased(x0_hat)))).unwrap();
+    ekf.add(
+        0.0,
+        SensorOutput::new().with_initial(prev, Box::new(Erased(x0_hat))),
+    )
+    .unwrap();
     let mut nees = Vec::new();
     let mut nis = Vec::new();
     for k in 1..=steps {
@@ -127,10 +148,18 @@ fn simulate(seed: u64, steps: usize) -> (Vec<f64>, Vec<(usize, f64)>) {
         )
         .unwrap();
         if k % 2 == 0 {
-            let noise = sample_gaussian(&Rn::<2>::default(), &(Matrix2::identity() * sigma_gnss * sigma_gnss), &mut rng)
-                .unwrap();
+            let noise = sample_gaussian(
+                &Rn::<2>::default(),
+                &(Matrix2::identity() * sigma_gnss * sigma_gnss),
+                &mut rng,
+            )
+            .unwrap();
             let fix = truth.translation() + noise.0;
-            ekf.add(t, SensorOutput::new().with_factor_box(gnss(x, fix, sigma_gnss))).unwrap();
+            ekf.add(
+                t,
+                SensorOutput::new().with_factor_box(gnss(x, fix, sigma_gnss)),
+            )
+            .unwrap();
             let inn = ekf.last_innovation().unwrap();
             assert_eq!(inn.dim, 2);
             nis.push((k, inn.d2));
@@ -175,7 +204,8 @@ fn nees_and_nis_are_consistent_on_a_simulated_se2_run() {
     let inside = nees.iter().filter(|v| (lo..=hi).contains(*v)).count() as f64 / STEPS as f64;
     let mean = nees.iter().sum::<f64>() / STEPS as f64;
     let (nlo, nhi) = nees_bounds(RUNS, 2);
-    let nis_inside = nis.iter().filter(|v| (nlo..=nhi).contains(*v)).count() as f64 / nis.len() as f64;
+    let nis_inside =
+        nis.iter().filter(|v| (nlo..=nhi).contains(*v)).count() as f64 / nis.len() as f64;
     let nis_mean = nis.iter().sum::<f64>() / nis.len() as f64;
     // The bounds of the grand mean over all RUNS × STEPS samples (too tight if steps correlate,
     // reported for information).
@@ -191,7 +221,10 @@ fn nees_and_nis_are_consistent_on_a_simulated_se2_run() {
     assert!((lo..=hi).contains(&mean), "mean NEES {mean}");
     assert!(inside >= 0.9, "only {inside} of the per-step NEES inside");
     assert!((nlo..=nhi).contains(&nis_mean), "mean NIS {nis_mean}");
-    assert!(nis_inside >= 0.9, "only {nis_inside} of the per-step NIS inside");
+    assert!(
+        nis_inside >= 0.9,
+        "only {nis_inside} of the per-step NIS inside"
+    );
 }
 
 #[test]
@@ -209,17 +242,32 @@ fn iterated_update_converges_on_a_strongly_nonlinear_fix() {
         let mut ekf = Ekf::new(&config).unwrap();
         let mut timeline = Timeline::new();
         let x = timeline.state_at(0.0).unwrap();
-        ekf.add(0.0, SensorOutput::new().with_initial(x, Box::new(Erased(SE2::identity())))).unwrap();
+        ekf.add(
+            0.0,
+            SensorOutput::new().with_initial(x, Box::new(Erased(SE2::identity()))),
+        )
+        .unwrap();
         let cov = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![0.01, 0.01, 0.01]));
-        ekf.add(0.0, SensorOutput::new().with_factor_box(models::prior_se2(x, SE2::new(1.0, 0.5, 1.2), &cov)))
-            .unwrap();
+        ekf.add(
+            0.0,
+            SensorOutput::new().with_factor_box(models::prior_se2(
+                x,
+                SE2::new(1.0, 0.5, 1.2),
+                &cov,
+            )),
+        )
+        .unwrap();
         let est: SE2 = *ekf.current().get(x).unwrap();
         assert!(models::finite_pd(ekf.covariance()));
         results.push(est);
     }
     // The MAP of prior N(I, diag σ²) × the fix: Gauss-Newton to convergence, by hand.
     let target = SE2::new(1.0, 0.5, 1.2);
-    let p0 = Matrix3::from_diagonal(&Vector3::new(sigma[0].powi(2), sigma[1].powi(2), sigma[2].powi(2)));
+    let p0 = Matrix3::from_diagonal(&Vector3::new(
+        sigma[0].powi(2),
+        sigma[1].powi(2),
+        sigma[2].powi(2),
+    ));
     let info0 = p0.try_inverse().unwrap();
     let info_z = Matrix3::identity() * 100.0;
     let mut x = SE2::identity();
@@ -233,7 +281,11 @@ fn iterated_update_converges_on_a_strongly_nonlinear_fix() {
         x = x.plus(&(-(h.try_inverse().unwrap() * g)));
     }
     let err = |e: &SE2| x.minus(e).norm();
-    eprintln!("IEKF: |EKF − MAP| = {:.3e}, |IEKF − MAP| = {:.3e}", err(&results[0]), err(&results[1]));
+    eprintln!(
+        "IEKF: |EKF − MAP| = {:.3e}, |IEKF − MAP| = {:.3e}",
+        err(&results[0]),
+        err(&results[1])
+    );
     assert!(err(&results[1]) < 1e-6);
     assert!(err(&results[1]) < err(&results[0]));
 }

@@ -30,17 +30,41 @@ iterations = 3
 process_noise = [0.01]
 initial_sigma = [1.0, 1.0, 0.1]
 "#;
-    let config: Box<dyn EstimatorConfig> = parse_config(text, ConfigFormat::Toml, "t.toml").unwrap();
-    config.build(&BuildContext::default().section("estimator")).unwrap();
+    let config: Box<dyn EstimatorConfig> =
+        parse_config(text, ConfigFormat::Toml, "t.toml").unwrap();
+    config
+        .build(&BuildContext::default().section("estimator"))
+        .unwrap();
 
-    let bad: Box<dyn EstimatorConfig> =
-        parse_config("type = \"ekf\"\ngate = { probability = 1.5 }\n", ConfigFormat::Toml, "t.toml").unwrap();
-    let err = bad.build(&BuildContext::default().section("estimator")).err().unwrap();
+    let bad: Box<dyn EstimatorConfig> = parse_config(
+        "type = \"ekf\"\ngate = { probability = 1.5 }\n",
+        ConfigFormat::Toml,
+        "t.toml",
+    )
+    .unwrap();
+    let err = bad
+        .build(&BuildContext::default().section("estimator"))
+        .err()
+        .unwrap();
     assert!(err.to_string().contains("estimator.gate"), "{err}");
 
-    let unknown = parse_config::<Box<dyn EstimatorConfig>>("type = \"ekf\"\nlag = 1.0\n", ConfigFormat::Toml, "t.toml");
+    let unknown = parse_config::<Box<dyn EstimatorConfig>>(
+        "type = \"ekf\"\nlag = 1.0\n",
+        ConfigFormat::Toml,
+        "t.toml",
+    );
     assert!(unknown.is_err());
-    let zero: Box<dyn EstimatorConfig> =
-        parse_config("type = \"ekf\"\niterations = 0\n", ConfigFormat::Toml, "t.toml").unwrap();
-    assert!(zero.build(&BuildContext::default()).err().unwrap().to_string().contains("iterations"));
+    let zero: Box<dyn EstimatorConfig> = parse_config(
+        "type = \"ekf\"\niterations = 0\n",
+        ConfigFormat::Toml,
+        "t.toml",
+    )
+    .unwrap();
+    assert!(
+        zero.build(&BuildContext::default())
+            .err()
+            .unwrap()
+            .to_string()
+            .contains("iterations")
+    );
 }

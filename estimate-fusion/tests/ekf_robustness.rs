@@ -8,8 +8,8 @@
 mod models;
 
 use estimate_core::{
-    Estimate, Estimator, Factor, Huber, Key, Residual2, SensorOutput, Timeline, UnaryFactor,
-    BinaryFactor,
+    BinaryFactor, Estimate, Estimator, Factor, Huber, Key, Residual2, SensorOutput, Timeline,
+    UnaryFactor,
 };
 use estimate_fusion::{Ekf, EkfConfig, RejectReason};
 use estimate_manifold::{Erased, LieGroup, Manifold, SE2};
@@ -19,7 +19,11 @@ use nalgebra::{DMatrix, SMatrix, SVector, Vector2};
 const DT: f64 = 0.1;
 
 fn odo_cov() -> DMatrix<f64> {
-    DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![0.02f64.powi(2), 0.01f64.powi(2), 0.005f64.powi(2)]))
+    DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
+        0.02f64.powi(2),
+        0.01f64.powi(2),
+        0.005f64.powi(2),
+    ]))
 }
 
 /// The true pose at step `k` of a gentle arc.
@@ -54,17 +58,31 @@ impl Run {
         let mut ekf = Ekf::new(config).unwrap();
         let mut timeline = Timeline::new();
         let x0 = timeline.state_at(0.0).unwrap();
-        ekf.add(0.0, SensorOutput::new().with_initial(x0, Box::new(Erased(truth(0))))).unwrap();
-        Self { ekf, timeline, keys: vec![x0] }
+        ekf.add(
+            0.0,
+            SensorOutput::new().with_initial(x0, Box::new(Erased(truth(0)))),
+        )
+        .unwrap();
+        Self {
+            ekf,
+            timeline,
+            keys: vec![x0],
+        }
     }
 
     fn odometry(&mut self, k: usize) {
         let t = k as f64 * DT;
         let x = self.timeline.state_at(t).unwrap();
         let prev = self.keys[k - 1];
-        let guess = self.ekf.current().get::<SE2, 3>(prev).unwrap().compose(&step(k - 1));
+        let guess = self
+            .ekf
+            .current()
+            .get::<SE2, 3>(prev)
+            .unwrap()
+            .compose(&step(k - 1));
         let mut out = SensorOutput::new().with_initial(x, Box::new(Erased(guess)));
-        out.factors.push(between_se2(prev, x, step(k - 1), &odo_cov()));
+        out.factors
+            .push(between_se2(prev, x, step(k - 1), &odo_cov()));
         self.ekf.add(t, out).unwrap();
         self.keys.push(x);
     }
@@ -76,13 +94,17 @@ impl Run {
     }
 
     fn trace(&self) -> f64 {
-        self.ekf.marginal(*self.keys.last().unwrap()).unwrap().trace()
+        self.ekf
+            .marginal(*self.keys.last().unwrap())
+            .unwrap()
+            .trace()
     }
 }
 
 /// A deterministic "noisy" fix near the truth.
 fn fix_near_truth(k: usize) -> Vector2<f64> {
-    truth(k).translation() + Vector2::new(0.2 * (1.3 * k as f64).sin(), -0.2 * (0.7 * k as f64).cos())
+    truth(k).translation()
+        + Vector2::new(0.2 * (1.3 * k as f64).sin(), -0.2 * (0.7 * k as f64).cos())
 }
 
 #[test]
@@ -99,7 +121,12 @@ fn gnss_outage_grows_the_covariance_finitely() {
     }
     // During the outage the covariance only grows.
     for k in 41..89 {
-        assert!(traces[k] > traces[k - 1], "step {k}: {} -> {}", traces[k - 1], traces[k]);
+        assert!(
+            traces[k] > traces[k - 1],
+            "step {k}: {} -> {}",
+            traces[k - 1],
+            traces[k]
+        );
     }
     assert!(traces[88] > 3.0 * traces[38]);
     // And shrinks back once fixes return.
@@ -145,7 +172,11 @@ fn a_nan_measurement_is_rejected_and_reported() {
     let mut run = Run::new(&config());
     for k in 1..=10 {
         run.odometry(k);
-        let z = if k == 5 { Vector2::new(f64::NAN, 1.0) } else { fix_near_truth(k) };
+        let z = if k == 5 {
+            Vector2::new(f64::NAN, 1.0)
+        } else {
+            fix_near_truth(k)
+        };
         run.fix(k, z);
         assert!(finite_pd(run.ekf.covariance()));
         let est: &SE2 = run.ekf.current().get(run.keys[k]).unwrap();
@@ -248,7 +279,11 @@ fn without_odometry_the_random_walk_predicts() {
     let mut ekf = Ekf::new(&cfg).unwrap();
     let mut timeline = Timeline::new();
     let x0 = timeline.state_at(0.0).unwrap();
-    ekf.add(0.0, SensorOutput::new().with_initial(x0, Box::new(Erased(SE2::new(1.0, 2.0, 0.3))))).unwrap();
+    ekf.add(
+        0.0,
+        SensorOutput::new().with_initial(x0, Box::new(Erased(SE2::new(1.0, 2.0, 0.3)))),
+    )
+    .unwrap();
     let p0 = ekf.marginal(x0).unwrap();
     let x1 = timeline.state_at(2.0).unwrap();
     let mut out = SensorOutput::new().with_initial(x1, Box::new(Erased(SE2::identity())));
@@ -264,14 +299,22 @@ fn without_odometry_the_random_walk_predicts() {
     assert!(finite_pd(ekf.covariance()));
     // Without process noise and odometry, a new state is an error, not a panic.
     let mut strict = Ekf::new(&config()).unwrap();
-    strict.add(0.0, SensorOutput::new().with_initial(x0, Box::new(Erased(SE2::identity())))).unwrap();
+    strict
+        .add(
+            0.0,
+            SensorOutput::new().with_initial(x0, Box::new(Erased(SE2::identity()))),
+        )
+        .unwrap();
     // (initial_sigma applies to states, so this one enters from its prior instead.)
     let out = SensorOutput::new().with_initial(x1, Box::new(Erased(SE2::identity())));
     strict.add(2.0, out).unwrap();
     assert_eq!(strict.counters().priors, 2);
     let mut none = Ekf::new(&EkfConfig::default()).unwrap();
     let err = none
-        .add(0.0, SensorOutput::new().with_initial(x0, Box::new(Erased(SE2::identity()))))
+        .add(
+            0.0,
+            SensorOutput::new().with_initial(x0, Box::new(Erased(SE2::identity()))),
+        )
         .unwrap_err();
     assert!(err.to_string().contains("initial_sigma"), "{err}");
 }
@@ -280,7 +323,10 @@ fn without_odometry_the_random_walk_predicts() {
 fn a_robust_factor_is_reweighted() {
     let run_with = |robust: bool| {
         let mut run = Run::new(&EkfConfig {
-            gate: Some(estimate_fusion::gating::GateConfig { enabled: false, ..Default::default() }),
+            gate: Some(estimate_fusion::gating::GateConfig {
+                enabled: false,
+                ..Default::default()
+            }),
             ..config()
         });
         run.odometry(1);
@@ -293,7 +339,10 @@ fn a_robust_factor_is_reweighted() {
         run.ekf.add(DT, SensorOutput::new().with_factor(f)).unwrap();
         assert!(finite_pd(run.ekf.covariance()));
         let x: SE2 = *run.ekf.current().get(run.keys[1]).unwrap();
-        (x.x() - truth(1).x(), run.ekf.marginal(run.keys[1]).unwrap().trace())
+        (
+            x.x() - truth(1).x(),
+            run.ekf.marginal(run.keys[1]).unwrap().trace(),
+        )
     };
     let (plain, p_plain) = run_with(false);
     let (robust, p_robust) = run_with(true);
@@ -327,10 +376,22 @@ fn a_partial_motion_factor_updates_the_jointly_augmented_state() {
     let mut ekf = Ekf::new(&cfg).unwrap();
     let mut timeline = Timeline::new();
     let x0 = timeline.state_at(0.0).unwrap();
-    ekf.add(0.0, SensorOutput::new().with_initial(x0, Box::new(Erased(SE2::identity())))).unwrap();
+    ekf.add(
+        0.0,
+        SensorOutput::new().with_initial(x0, Box::new(Erased(SE2::identity()))),
+    )
+    .unwrap();
     let x1 = timeline.state_at(1.0).unwrap();
     let cov = DMatrix::from_diagonal_element(2, 2, 1e-4);
-    let f = BinaryFactor::new(RelativeTranslation { z: Vector2::new(1.0, 0.0) }, x0, x1, noise(&cov)).unwrap();
+    let f = BinaryFactor::new(
+        RelativeTranslation {
+            z: Vector2::new(1.0, 0.0),
+        },
+        x0,
+        x1,
+        noise(&cov),
+    )
+    .unwrap();
     let f: Box<dyn Factor> = Box::new(f);
     let mut out = SensorOutput::new().with_initial(x1, Box::new(Erased(SE2::identity())));
     out.factors.push(f);

@@ -88,7 +88,11 @@ pub struct SettingError {
 
 impl core::fmt::Display for SettingError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "ekf setting `{}`: expected {}", self.field, self.expected)
+        write!(
+            f,
+            "ekf setting `{}`: expected {}",
+            self.field, self.expected
+        )
     }
 }
 

@@ -97,7 +97,11 @@ impl Ekf {
                 let (Some(&n), None) = (unknown.next(), unknown.next()) else {
                     continue;
                 };
-                if !pending.contains(&n) || f.keys().iter().any(|k| *k != n && !self.layout.contains(*k)) {
+                if !pending.contains(&n)
+                    || f.keys()
+                        .iter()
+                        .any(|k| *k != n && !self.layout.contains(*k))
+                {
                     continue;
                 }
                 tried[i] = true;
@@ -129,24 +133,31 @@ impl Ekf {
                 && self.layout.contains(prev)
             {
                 self.begin_capture(&mut capture, n);
-                self.introduce_by_process_model(n, prev, (stamp - prev_stamp).max(0.0), &q, capture.as_mut())?;
+                self.introduce_by_process_model(
+                    n,
+                    prev,
+                    (stamp - prev_stamp).max(0.0),
+                    &q,
+                    capture.as_mut(),
+                )?;
                 self.counters.process_predictions += 1;
                 self.introduce_done(n, stamp, &mut pending, &mut new_state);
                 continue;
             }
             // States take the configured prior first; named (augmented) variables are
             // initialised from their own unary factor first.
-            let by_prior = |ekf: &mut Self, capture: &mut Option<Capture>| -> Result<bool, EstimatorError> {
-                let Some(sigma) = ekf.settings.initial_sigma.clone() else {
-                    return Ok(false);
+            let by_prior =
+                |ekf: &mut Self, capture: &mut Option<Capture>| -> Result<bool, EstimatorError> {
+                    let Some(sigma) = ekf.settings.initial_sigma.clone() else {
+                        return Ok(false);
+                    };
+                    if is_state(n) {
+                        ekf.begin_capture(capture, n);
+                    }
+                    ekf.introduce_prior(n, &sigma, capture.as_mut())?;
+                    ekf.counters.priors += 1;
+                    Ok(true)
                 };
-                if is_state(n) {
-                    ekf.begin_capture(capture, n);
-                }
-                ekf.introduce_prior(n, &sigma, capture.as_mut())?;
-                ekf.counters.priors += 1;
-                Ok(true)
-            };
             if is_state(n) && by_prior(self, &mut capture)? {
                 self.introduce_done(n, stamp, &mut pending, &mut new_state);
                 continue;
@@ -228,7 +239,10 @@ impl Ekf {
                     f.as_ref(),
                     None,
                     RejectReason::BeyondLag,
-                    format!("on past state(s) {} no longer in the filter", past.join(", ")),
+                    format!(
+                        "on past state(s) {} no longer in the filter",
+                        past.join(", ")
+                    ),
                 );
             }
         }
@@ -298,7 +312,8 @@ impl Ekf {
         let mut cov = DMatrix::zeros(old + dim, old + dim);
         cov.view_mut((0, 0), (old, old)).copy_from(&self.cov);
         cov.view_mut((0, old), (old, dim)).copy_from(cross);
-        cov.view_mut((old, 0), (dim, old)).copy_from(&cross.transpose());
+        cov.view_mut((old, 0), (dim, old))
+            .copy_from(&cross.transpose());
         cov.view_mut((old, old), (dim, dim)).copy_from(block);
         symmetrise(&mut cov);
         self.cov = cov;
@@ -325,7 +340,10 @@ impl Ekf {
             )));
         }
         let Some(ni) = f.keys().iter().position(|k| *k == n) else {
-            return Err(NotIntroduced::Reject(RejectReason::Invalid, "no such key".into()));
+            return Err(NotIntroduced::Reject(
+                RejectReason::Invalid,
+                "no such key".into(),
+            ));
         };
         let start = self.current.get_dyn(n).map(DynManifold::clone_box).ok();
         let restore = |ekf: &mut Self| {
@@ -347,7 +365,10 @@ impl Ekf {
                 }
             };
             let finite = eval.residual.iter().all(|v| v.is_finite())
-                && eval.jacobians.iter().all(|j| j.iter().all(|v| v.is_finite()));
+                && eval
+                    .jacobians
+                    .iter()
+                    .all(|j| j.iter().all(|v| v.is_finite()));
             if !finite || eval.residual.len() != dim || eval.jacobians.len() != f.keys().len() {
                 restore(self);
                 return Err(NotIntroduced::Reject(
@@ -356,7 +377,11 @@ impl Ekf {
                 ));
             }
             let jn = &eval.jacobians[ni];
-            let Some(jn_inv) = jn.clone().try_inverse().filter(|m| m.iter().all(|v| v.is_finite())) else {
+            let Some(jn_inv) = jn
+                .clone()
+                .try_inverse()
+                .filter(|m| m.iter().all(|v| v.is_finite()))
+            else {
                 restore(self);
                 return Err(NotIntroduced::Keep("J_n is singular".into()));
             };
@@ -369,7 +394,10 @@ impl Ekf {
                 && v.plus_assign(step.as_slice()).is_err()
             {
                 restore(self);
-                return Err(NotIntroduced::Reject(RejectReason::Invalid, "bad step".into()));
+                return Err(NotIntroduced::Reject(
+                    RejectReason::Invalid,
+                    "bad step".into(),
+                ));
             }
             it += 1;
         };
@@ -420,7 +448,10 @@ impl Ekf {
         let qd = broadcast(q, s.dim, "process_noise")?;
         self.current.insert_dyn(n, value);
         let cross = self.cov.columns(s.offset, s.dim).into_owned();
-        let mut block = self.cov.view((s.offset, s.offset), (s.dim, s.dim)).into_owned();
+        let mut block = self
+            .cov
+            .view((s.offset, s.offset), (s.dim, s.dim))
+            .into_owned();
         for (i, qi) in qd.iter().enumerate() {
             block[(i, i)] += qi * dt;
         }

@@ -7,7 +7,7 @@ use nalgebra::{DMatrix, DVector};
 
 use super::layout::symmetrise;
 use super::transport::right_jacobian;
-use super::{Ekf, Innovation, RejectReason};
+use super::{Ekf, Innovation, RejectReason, kalman};
 
 /// The iterated update stops when the step changes by less than this.
 const ITERATION_TOLERANCE: f64 = 1e-10;
@@ -55,20 +55,28 @@ impl Ekf {
                 self.transport_jacobian(&mut h, &prior, &eta);
             }
             let mut rcov = f.noise().covariance();
-            let pht = &self.cov * h.transpose();
-            let mut s = &h * &pht + &rcov;
-            symmetrise(&mut s);
-            let Some(chol) = s.clone().cholesky() else {
-                self.restore_prior(&prior);
-                self.reject(stamp, f, None, RejectReason::NotPositiveDefinite, "S = H P Hᵀ + R is not positive definite");
-                return false;
-            };
             // Innovation at the current linearisation point: r_i − H_i η_i.
             let innov = if it == 0 { r.clone() } else { &r - &h * &eta };
-            let d2 = innov.dot(&chol.solve(&innov));
+            let Some((d2, mut k)) = kalman::gain(&self.cov, &h, &rcov, &innov) else {
+                self.restore_prior(&prior);
+                self.reject(
+                    stamp,
+                    f,
+                    None,
+                    RejectReason::NotPositiveDefinite,
+                    "S = H P Hᵀ + R is not positive definite",
+                );
+                return false;
+            };
             if it == 0 {
                 if !d2.is_finite() {
-                    self.reject(stamp, f, None, RejectReason::NonFinite, "non-finite innovation distance");
+                    self.reject(
+                        stamp,
+                        f,
+                        None,
+                        RejectReason::NonFinite,
+                        "non-finite innovation distance",
+                    );
                     return false;
                 }
                 if let Some(t) = self.settings.gate.threshold(f.name(), r.len())
@@ -85,30 +93,35 @@ impl Ekf {
                 }
                 first_d2 = Some(d2);
             }
-            let chol = match f.robust() {
-                Some(kernel) => {
-                    let w = kernel.weight(d2);
-                    if !(w.is_finite() && w > 1e-12) {
+            if let Some(kernel) = f.robust() {
+                let w = kernel.weight(d2);
+                if !(w.is_finite() && w > 1e-12) {
+                    self.restore_prior(&prior);
+                    self.reject(
+                        stamp,
+                        f,
+                        Some(d2),
+                        RejectReason::ZeroWeight,
+                        format!("robust weight {w}"),
+                    );
+                    return false;
+                }
+                rcov /= w;
+                match kalman::gain(&self.cov, &h, &rcov, &innov) {
+                    Some((_, kw)) => k = kw,
+                    None => {
                         self.restore_prior(&prior);
-                        self.reject(stamp, f, Some(d2), RejectReason::ZeroWeight, format!("robust weight {w}"));
+                        self.reject(
+                            stamp,
+                            f,
+                            Some(d2),
+                            RejectReason::NotPositiveDefinite,
+                            "reweighted S is not positive definite",
+                        );
                         return false;
                     }
-                    rcov /= w;
-                    let mut s = &h * &pht + &rcov;
-                    symmetrise(&mut s);
-                    match s.cholesky() {
-                        Some(c) => c,
-                        None => {
-                            self.restore_prior(&prior);
-                            self.reject(stamp, f, Some(d2), RejectReason::NotPositiveDefinite, "reweighted S is not positive definite");
-                            return false;
-                        }
-                    }
                 }
-                None => chol,
-            };
-            // K = P Hᵀ S⁻¹ (S symmetric: K = (S⁻¹ H P)ᵀ).
-            let k = chol.solve(&pht.transpose()).transpose();
+            }
             // η_{i+1} = K (H η_i − r_i); first iteration: δ = −K r.
             let target = if it == 0 { -&r } else { &h * &eta - &r };
             let next = &k * target;
@@ -127,12 +140,16 @@ impl Ekf {
             return false;
         };
         // Joseph form (Bakirci et al., eq. 32).
-        let ikh = DMatrix::<f64>::identity(n, n) - &k * &h;
-        let mut p = &ikh * &self.cov * ikh.transpose() + &k * rcov * k.transpose();
-        symmetrise(&mut p);
+        let mut p = kalman::joseph(&self.cov, &k, &h, &rcov);
         if !(eta.iter().all(|v| v.is_finite()) && p.iter().all(|v| v.is_finite())) {
             self.restore_prior(&prior);
-            self.reject(stamp, f, first_d2, RejectReason::Diverged, "non-finite update");
+            self.reject(
+                stamp,
+                f,
+                first_d2,
+                RejectReason::Diverged,
+                "non-finite update",
+            );
             return false;
         }
         if iterations == 1 {
@@ -165,7 +182,10 @@ impl Ekf {
             ));
         }
         if !eval.residual.iter().all(|v| v.is_finite()) {
-            return Err((RejectReason::NonFinite, "non-finite residual (NaN measurement?)".into()));
+            return Err((
+                RejectReason::NonFinite,
+                "non-finite residual (NaN measurement?)".into(),
+            ));
         }
         let mut h = DMatrix::zeros(m, self.layout.dim());
         for (key, j) in f.keys().iter().zip(&eval.jacobians) {
@@ -173,7 +193,14 @@ impl Ekf {
                 return Err((RejectReason::Invalid, format!("{key} is not in the filter")));
             };
             if j.shape() != (m, s.dim) {
-                return Err((RejectReason::Invalid, format!("Jacobian for {key} is {:?}, expected ({m}, {})", j.shape(), s.dim)));
+                return Err((
+                    RejectReason::Invalid,
+                    format!(
+                        "Jacobian for {key} is {:?}, expected ({m}, {})",
+                        j.shape(),
+                        s.dim
+                    ),
+                ));
             }
             if !j.iter().all(|v| v.is_finite()) {
                 return Err((RejectReason::NonFinite, "non-finite Jacobian".into()));
@@ -205,7 +232,12 @@ impl Ekf {
     }
 
     /// `H ← H · blockdiag J_r(η_k)`: the Jacobian at `X̂ ⊕ η` with respect to the tangent at `X̂`.
-    fn transport_jacobian(&self, h: &mut DMatrix<f64>, prior: &[Box<dyn DynManifold>], eta: &DVector<f64>) {
+    fn transport_jacobian(
+        &self,
+        h: &mut DMatrix<f64>,
+        prior: &[Box<dyn DynManifold>],
+        eta: &DVector<f64>,
+    ) {
         for (s, v) in self.layout.slots().iter().zip(prior) {
             let e = &eta.as_slice()[s.offset..s.offset + s.dim];
             if let Some(j) = right_jacobian(v.as_ref(), e) {

@@ -101,8 +101,7 @@ pub fn prior_se2(a: Key, z: SE2, cov: &DMatrix<f64>) -> Box<dyn Factor> {
 
 pub fn wrap(a: f64) -> f64 {
     let two_pi = 2.0 * std::f64::consts::PI;
-    let w = (a + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI;
-    w
+    (a + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI
 }
 
 /// The unicycle of the FilterPy run on `Rn<3>`: `r = x_b − f(x_a, u)`.
@@ -163,7 +162,10 @@ impl Residual1<3, 2> for RangeBearing {
     }
     fn residual(&self, x: &Rn<3>) -> SVector<f64, 2> {
         let d = self.landmark - x.0.xy();
-        Vector2::new(d.norm() - self.z[0], wrap(d.y.atan2(d.x) - x.0[2] - self.z[1]))
+        Vector2::new(
+            d.norm() - self.z[0],
+            wrap(d.y.atan2(d.x) - x.0[2] - self.z[1]),
+        )
     }
     fn jacobian(&self, x: &Rn<3>) -> Option<SMatrix<f64, 2, 3>> {
         let d = self.landmark - x.0.xy();
