@@ -46,8 +46,11 @@ fn fix() -> Vector2<f64> {
     Vector2::new(0.12, 0.01)
 }
 
+/// One step's keys and factors.
+type Step = (Key, Key, Box<dyn Factor>, Box<dyn Factor>);
+
 /// The generic filter after its first state, and the factors of `n` steps.
-fn generic_batch(n: u64) -> (Ekf, Vec<(SensorOutput, SensorOutput)>) {
+fn generic_batch(n: u64) -> (Ekf, Vec<Step>) {
     let config = EkfConfig {
         initial_sigma: Some(vec![0.5, 0.5, 0.05]),
         ..EkfConfig::default()
@@ -58,11 +61,11 @@ fn generic_batch(n: u64) -> (Ekf, Vec<(SensorOutput, SensorOutput)>) {
         SensorOutput::new().with_initial(Key::new('x', 0), Box::new(Erased(SE2::identity()))),
     )
     .unwrap();
-    let mut guess = SE2::identity();
+    let mut truth = SE2::identity();
     let steps = (0..n)
         .map(|k| {
             let (prev, x) = (Key::new('x', k), Key::new('x', k + 1));
-            guess = guess.compose(&odometry());
+            truth = truth.compose(&odometry());
             let odo: Box<dyn Factor> = Box::new(
                 BinaryFactor::new(
                     BetweenResidual::new(odometry()),
@@ -72,17 +75,17 @@ fn generic_batch(n: u64) -> (Ekf, Vec<(SensorOutput, SensorOutput)>) {
                 )
                 .unwrap(),
             );
-            let mut predict = SensorOutput::new().with_initial(x, Box::new(Erased(guess)));
-            predict.factors.push(odo);
-            let gnss = UnaryFactor::new(
-                GnssPosition {
-                    z: guess.translation() + fix() - Vector2::new(0.1, 0.0),
-                },
-                x,
-                Box::new(Diagonal::from_sigmas(&[GNSS_SIGMA, GNSS_SIGMA]).unwrap()),
-            )
-            .unwrap();
-            (predict, SensorOutput::new().with_factor(gnss))
+            let gnss: Box<dyn Factor> = Box::new(
+                UnaryFactor::new(
+                    GnssPosition {
+                        z: truth.translation() + fix() - Vector2::new(0.1, 0.0),
+                    },
+                    x,
+                    Box::new(Diagonal::from_sigmas(&[GNSS_SIGMA, GNSS_SIGMA]).unwrap()),
+                )
+                .unwrap(),
+            );
+            (prev, x, odo, gnss)
         })
         .collect();
     (ekf, steps)
@@ -136,9 +139,19 @@ fn bench(c: &mut Criterion) {
                 let n = BATCH.min(iters - done);
                 let (mut ekf, steps) = generic_batch(n);
                 let start = std::time::Instant::now();
-                for (k, (predict, update)) in steps.into_iter().enumerate() {
+                for (k, (prev, x, odo, gnss)) in steps.into_iter().enumerate() {
                     let t = 0.1 * (k + 1) as f64;
+                    // As a sensor does: the initial guess from the filter's current estimate.
+                    let guess = ekf
+                        .current()
+                        .get::<SE2, 3>(prev)
+                        .unwrap()
+                        .compose(&odometry());
+                    let mut predict = SensorOutput::new().with_initial(x, Box::new(Erased(guess)));
+                    predict.factors.push(odo);
                     ekf.add(t, predict).unwrap();
+                    let mut update = SensorOutput::new();
+                    update.factors.push(gnss);
                     ekf.add(t, update).unwrap();
                 }
                 total += start.elapsed();
