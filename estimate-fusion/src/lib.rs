@@ -5,8 +5,6 @@
 //! Each backend is a registered estimator plugin that consumes the factors of `estimate-core`;
 //! none knows which sensor produced them. Batch and sliding-window optimisation live in
 //! `estimate-graph`, sensor models in `estimate-sensors`.
-//!
-//! Status: the backends arrive with the project's fusion issue; this crate is empty until then.
 
 // Correlated probabilistic fusion (Mirats Tur & Albores Borja 2007), its N-source BLUE and
 // covariance intersection.

@@ -289,3 +289,71 @@ fn iterated_update_converges_on_a_strongly_nonlinear_fix() {
     assert!(err(&results[1]) < 1e-6);
     assert!(err(&results[1]) < err(&results[0]));
 }
+
+#[test]
+fn rts_on_se2_beats_the_filter_and_keeps_pd_covariances() {
+    let q = Matrix3::from_diagonal(&Vector3::new(
+        0.03f64.powi(2),
+        0.01f64.powi(2),
+        0.01f64.powi(2),
+    ));
+    let qd = DMatrix::from_fn(3, 3, |i, j| q[(i, j)]);
+    let mut errors = [0.0f64; 2];
+    for (i, smoother) in [false, true].into_iter().enumerate() {
+        let mut rng_run = rand::rngs::StdRng::seed_from_u64(5);
+        let config = EkfConfig {
+            gate: no_gate(),
+            smoother,
+            initial_sigma: Some(vec![0.3, 0.3, 0.05]),
+            ..EkfConfig::default()
+        };
+        let mut ekf = Ekf::new(&config).unwrap();
+        let mut timeline = Timeline::new();
+        let mut truth = vec![SE2::new(0.0, 0.0, 0.0)];
+        let mut prev = timeline.state_at(0.0).unwrap();
+        ekf.add(
+            0.0,
+            SensorOutput::new().with_initial(prev, Box::new(Erased(truth[0]))),
+        )
+        .unwrap();
+        for k in 1..=150 {
+            let t = k as f64 * 0.1;
+            let z = SE2::new(0.15, 0.0, 0.03);
+            let next = sample_gaussian(&truth[k - 1].compose(&z), &q, &mut rng_run).unwrap();
+            truth.push(next);
+            let x = timeline.state_at(t).unwrap();
+            let guess = ekf.current().get::<SE2, 3>(prev).unwrap().compose(&z);
+            ekf.add(
+                t,
+                SensorOutput::new()
+                    .with_initial(x, Box::new(Erased(guess)))
+                    .with_factor_box(between_se2(prev, x, z, &qd)),
+            )
+            .unwrap();
+            if k % 5 == 0 {
+                let n = sample_gaussian(
+                    &Rn::<2>::default(),
+                    &(Matrix2::identity() * 0.09),
+                    &mut rng_run,
+                )
+                .unwrap();
+                ekf.add(
+                    t,
+                    SensorOutput::new().with_factor_box(gnss(x, next.translation() + n.0, 0.3)),
+                )
+                .unwrap();
+            }
+            prev = x;
+        }
+        let estimate = ekf.finish(&timeline).unwrap();
+        assert_eq!(estimate.metrics["smoothed"], smoother);
+        for ((_, key), truth) in timeline.states().zip(&truth) {
+            let x: &SE2 = estimate.values.get(key).unwrap();
+            errors[i] += (x.translation() - truth.translation()).norm_squared();
+            assert!(models::finite_pd(&estimate.covariances[&key]));
+        }
+    }
+    let (filtered, smoothed) = ((errors[0] / 151.0).sqrt(), (errors[1] / 151.0).sqrt());
+    eprintln!("SE2 RTS: position RMSE filtered {filtered:.4} m, smoothed {smoothed:.4} m");
+    assert!(smoothed < 0.8 * filtered);
+}
