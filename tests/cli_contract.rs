@@ -74,7 +74,16 @@ fn plugins_json_lists_name_role_summary_example() {
         );
     }
     let names: Vec<&str> = list.iter().filter_map(|p| p["name"].as_str()).collect();
-    for expected in ["diff_drive_odometry", "gnss", "csv"] {
+    for expected in [
+        "diff_drive_odometry",
+        "gnss",
+        "csv",
+        "ekf",
+        "correlated_fusion",
+        "tum",
+        "metrics_json",
+        "plot",
+    ] {
         assert!(
             names.contains(&expected),
             "{expected} not registered: {names:?}"
