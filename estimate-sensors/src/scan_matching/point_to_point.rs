@@ -1,0 +1,242 @@
+//! Point-to-point ICP exactly as seed 001 describes it (Balakirsky et al., Sec. III-C, after
+//! Besl & McKay 1992 and Zhang 1994):
+//!
+//! 1. for each point of the data set `D` (the current scan, moved by the running estimate) find
+//!    its closest point in the model set `M` (the reference scan), here with a [`KdTree2`];
+//! 2. weight the pairs: `wᵢ = 0` when `dᵢ > D_max`, `D_max` adapted each iteration from the
+//!    distance statistics ([`ZhangRejection`]), optionally reweighted by a [`Kernel`];
+//! 3. solve eq. 6, `min Σ wᵢ ‖Mᵢ − (R Dᵢ + T)‖²`, in closed form ([`weighted_svd_alignment`]) and
+//!    apply the increment to `D`;
+//! 4. stop when the increment's `‖T‖` and `|θ(R)|` are below the tolerances, or at the
+//!    iteration cap ([`MatchError::NotConverged`]).
+
+use estimate_manifold::{LieGroup, SE2};
+use nalgebra::{Matrix2, Matrix3, Point2, RowVector3, Vector2};
+
+use super::correspondence::KdTree2;
+use super::covariance::{check_degeneracy, hessian_covariance};
+use super::{
+    Alignment, IcpConfig, MatchError, ScanMatcher, check_points, check_pose, rms_radius,
+    seed_pose,
+};
+
+/// The closed-form minimiser of `Σ wᵢ ‖qᵢ − (R pᵢ + T)‖²` (seed 001, eq. 6 and the steps after
+/// it; Arun, Huang & Blostein 1987):
+/// `H = Σ wᵢ (pᵢ − p_c)(qᵢ − q_c)ᵀ` with weighted centroids `p_c`, `q_c`; `H = U Ω Vᵀ`;
+/// `R = V Uᵀ`, with the last column of `V` negated when `det(V Uᵀ) = −1` (a reflection, possible
+/// for collinear or noisy sets); `T = q_c − R p_c`.
+///
+/// Returns `None` when the weights sum to zero or the sizes differ.
+#[must_use]
+pub fn weighted_svd_alignment(p: &[Point2<f64>], q: &[Point2<f64>], w: &[f64]) -> Option<SE2> {
+    if p.len() != q.len() || p.len() != w.len() {
+        return None;
+    }
+    let sw: f64 = w.iter().sum();
+    if !(sw > 0.0) {
+        return None;
+    }
+    let mut pc = Vector2::zeros();
+    let mut qc = Vector2::zeros();
+    for ((pi, qi), wi) in p.iter().zip(q).zip(w) {
+        pc += pi.coords * *wi;
+        qc += qi.coords * *wi;
+    }
+    pc /= sw;
+    qc /= sw;
+    let mut h = Matrix2::zeros();
+    for ((pi, qi), wi) in p.iter().zip(q).zip(w) {
+        if *wi > 0.0 {
+            h += (pi.coords - pc) * (qi.coords - qc).transpose() * *wi;
+        }
+    }
+    let svd = h.svd(true, true);
+    let u = svd.u?;
+    let mut v = svd.v_t?.transpose();
+    if (v * u.transpose()).determinant() < 0.0 {
+        v.column_mut(1).neg_mut();
+    }
+    let r = v * u.transpose();
+    let theta = r[(1, 0)].atan2(r[(0, 0)]);
+    let t = qc - r * pc;
+    Some(SE2::new(t.x, t.y, theta))
+}
+
+/// Point-to-point ICP (seed 001). See the [module docs](self).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PointToPointIcp {
+    /// Options.
+    pub config: IcpConfig,
+}
+
+impl PointToPointIcp {
+    /// A matcher with these options.
+    #[must_use]
+    pub fn new(config: IcpConfig) -> Self {
+        Self { config }
+    }
+}
+
+/// One correspondence pass: for each current point its closest reference point and distance.
+fn correspond(
+    tree: &KdTree2,
+    current: &[Point2<f64>],
+    pose: &SE2,
+    moved: &mut Vec<Point2<f64>>,
+    pairs: &mut Vec<Option<(usize, f64)>>,
+) {
+    moved.clear();
+    pairs.clear();
+    for c in current {
+        let p = Point2::from(pose.act(&c.coords));
+        moved.push(p);
+        pairs.push(tree.nearest(&p, f64::INFINITY));
+    }
+}
+
+/// The unit normal of the reference set at point `j`, from the principal axes of its `k`
+/// nearest neighbours (None when they are all one point).
+fn pca_normal(tree: &KdTree2, reference: &[Point2<f64>], j: usize) -> Option<Vector2<f64>> {
+    let nb = tree.k_nearest(&reference[j], 5);
+    if nb.len() < 2 {
+        return None;
+    }
+    let n = nb.len() as f64;
+    let mean = nb.iter().map(|i| reference[*i].coords).sum::<Vector2<f64>>() / n;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for i in &nb {
+        let d = reference[*i].coords - mean;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    if sxx + syy <= 0.0 {
+        return None;
+    }
+    let phi = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    Some(Vector2::new(-phi.sin(), phi.cos()))
+}
+
+impl ScanMatcher for PointToPointIcp {
+    fn name(&self) -> &'static str {
+        "point_to_point"
+    }
+
+    fn align(
+        &self,
+        reference: &[Point2<f64>],
+        current: &[Point2<f64>],
+        initial_guess: &SE2,
+    ) -> Result<Alignment, MatchError> {
+        let cfg = &self.config;
+        cfg.validate()?;
+        check_points("reference", reference)?;
+        check_points("current", current)?;
+        check_pose(initial_guess)?;
+        let needed = cfg
+            .min_correspondences
+            .max((cfg.min_inlier_fraction * current.len() as f64).ceil() as usize)
+            .max(3);
+        if reference.len() < 3 || current.len() < needed {
+            return Err(MatchError::TooFewCorrespondences {
+                found: current.len().min(reference.len()),
+                needed,
+            });
+        }
+        let tree = KdTree2::new(reference);
+        let mut pose = seed_pose(cfg, reference, current, initial_guess)?;
+        let mut dmax = cfg.rejection.initial_dmax;
+        let mut moved = Vec::with_capacity(current.len());
+        let mut pairs = Vec::with_capacity(current.len());
+        let mut dist = Vec::with_capacity(current.len());
+        let mut p = Vec::with_capacity(current.len());
+        let mut q = Vec::with_capacity(current.len());
+        let mut converged = false;
+        let mut last_change = f64::INFINITY;
+        let mut iterations = 0;
+        while iterations < cfg.max_iterations {
+            iterations += 1;
+            correspond(&tree, current, &pose, &mut moved, &mut pairs);
+            dist.clear();
+            dist.extend(pairs.iter().map(|pr| pr.map_or(f64::INFINITY, |x| x.1)));
+            dmax = cfg.rejection.update(&dist, dmax);
+            let gated: Vec<bool> = dist.iter().map(|d| *d <= dmax).collect();
+            let (w, n) = cfg.kernel.weights(&dist, &gated);
+            if n < needed {
+                return Err(MatchError::TooFewCorrespondences { found: n, needed });
+            }
+            p.clear();
+            q.clear();
+            for (i, pr) in pairs.iter().enumerate() {
+                p.push(moved[i]);
+                q.push(pr.map_or(moved[i], |(j, _)| reference[j]));
+            }
+            let inc = weighted_svd_alignment(&p, &q, &w).ok_or(
+                MatchError::TooFewCorrespondences {
+                    found: 0,
+                    needed,
+                },
+            )?;
+            pose = inc.compose(&pose);
+            last_change = (inc.translation().norm() / cfg.translation_tolerance)
+                .max(inc.theta().abs() / cfg.rotation_tolerance);
+            if last_change <= 1.0 {
+                converged = true;
+                break;
+            }
+        }
+        if !converged {
+            return Err(MatchError::NotConverged {
+                iterations,
+                last_change,
+            });
+        }
+        // Final evaluation at the solution with the last gate.
+        correspond(&tree, current, &pose, &mut moved, &mut pairs);
+        dist.clear();
+        dist.extend(pairs.iter().map(|pr| pr.map_or(f64::INFINITY, |x| x.1)));
+        let gated: Vec<bool> = dist.iter().map(|d| *d <= dmax).collect();
+        let (w, n) = cfg.kernel.weights(&dist, &gated);
+        if n < needed {
+            return Err(MatchError::TooFewCorrespondences { found: n, needed });
+        }
+        let rot = pose.rotation().to_matrix();
+        let mut h = Matrix3::zeros();
+        let mut h_geo = Matrix3::zeros();
+        let mut ss = 0.0;
+        let mut ss_plain = 0.0;
+        for (i, pr) in pairs.iter().enumerate() {
+            let (Some((j, d)), wi) = (pr, w[i]) else {
+                continue;
+            };
+            if wi <= 0.0 {
+                continue;
+            }
+            let c = current[i];
+            // ∂(X·Exp(ξ)·c)/∂ξ = R [I | J c], J = [[0, −1], [1, 0]].
+            let jc = Vector2::new(-c.y, c.x);
+            let mut a = nalgebra::Matrix2x3::zeros();
+            a.fixed_view_mut::<2, 2>(0, 0).copy_from(&Matrix2::identity());
+            a.set_column(2, &jc);
+            h += a.transpose() * a * wi;
+            ss += wi * d * d;
+            ss_plain += d * d;
+            if let Some(nrm) = pca_normal(&tree, reference, *j) {
+                let row: RowVector3<f64> = (rot.transpose() * nrm).transpose() * a;
+                h_geo += row.transpose() * row * wi;
+            }
+        }
+        // Degeneracy from the point-to-normal information: the point-to-point Hessian is always
+        // full rank (fixed pairs pin every direction) even when the geometry is a corridor.
+        let eig = check_degeneracy(&h_geo, rms_radius(current), cfg.degeneracy_ratio)?;
+        let covariance = hessian_covariance(&h, ss, 2 * n)?;
+        Ok(Alignment {
+            pose,
+            covariance,
+            iterations,
+            rms: (ss_plain / n as f64).sqrt(),
+            inlier_fraction: n as f64 / current.len() as f64,
+            hessian_eigenvalues: eig,
+        })
+    }
+}
