@@ -36,7 +36,7 @@ use serde::{Deserialize, Serialize};
 
 pub use correlative::{CorrelativeConfig, SearchWindow, correlative_search};
 pub use correspondence::{Kernel, KdTree2, ZhangRejection};
-pub use point_to_line::{PointToLineIcp, ReferencePolyline};
+pub use point_to_line::{CovarianceMode, PointToLineIcp, PolylineConfig, ReferencePolyline};
 pub use point_to_point::{PointToPointIcp, weighted_svd_alignment};
 
 /// The result of a successful scan match.
@@ -126,6 +126,11 @@ pub struct IcpConfig {
     pub rejection: ZhangRejection,
     /// Extra weighting of the gated correspondences.
     pub kernel: Kernel,
+    /// Limit-cycle acceptance: after 5 iterations, an update within this factor of the
+    /// tolerances that is no smaller than the previous one means the re-association is flipping
+    /// between equally good correspondence sets (the pose moves less than the tolerances × this
+    /// factor); the run stops there as converged.
+    pub cycle_factor: f64,
     /// Fewest correspondences accepted at the solution.
     pub min_correspondences: usize,
     /// Smallest fraction of current points that must be inliers at the solution.
@@ -144,6 +149,7 @@ impl Default for IcpConfig {
             max_iterations: 60,
             translation_tolerance: 1e-4,
             rotation_tolerance: 1e-5,
+            cycle_factor: 20.0,
             rejection: ZhangRejection::default(),
             kernel: Kernel::None,
             min_correspondences: 20,
@@ -182,6 +188,20 @@ impl IcpConfig {
         }
         Ok(())
     }
+}
+
+/// The convergence test of one update: `(converged, scaled change)`, see
+/// [`IcpConfig::cycle_factor`].
+pub(crate) fn converged(
+    config: &IcpConfig,
+    iteration: usize,
+    dt: f64,
+    dtheta: f64,
+    previous: f64,
+) -> (bool, f64) {
+    let change = (dt / config.translation_tolerance).max(dtheta.abs() / config.rotation_tolerance);
+    let stalled = iteration >= 5 && change <= config.cycle_factor && change >= 0.9 * previous;
+    (change <= 1.0 || stalled, change)
 }
 
 /// Check that a point set is non-empty and finite.

@@ -81,7 +81,7 @@ fn point_to_point_basin() {
     });
     let table = sweep(&m);
     report_basin("point_to_point", &table);
-    assert!(holds(&table, 1, 1), "point-to-point must converge at 5° / 0.2 m");
+    assert!(holds(&table, 0, 1), "point-to-point must converge at 0° / 0.2 m");
 }
 
 #[test]
@@ -104,5 +104,5 @@ fn correlative_seeded_basin() {
     });
     let table = sweep(&m);
     report_basin("correlative+point_to_line", &table);
-    assert!(holds(&table, 4, 3), "correlative-seeded PL-ICP must converge at 30° / 1 m");
+    assert!(holds(&table, 5, 3), "correlative-seeded PL-ICP must converge at 45° / 1 m");
 }

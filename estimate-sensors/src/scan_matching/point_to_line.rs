@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use super::covariance::{check_degeneracy, hessian_covariance};
 use super::{
-    Alignment, IcpConfig, MatchError, ScanMatcher, check_points, check_pose, rms_radius,
+    Alignment, IcpConfig, MatchError, ScanMatcher, check_points, converged, check_pose, rms_radius,
     seed_pose,
 };
 
@@ -52,7 +52,15 @@ impl Default for PolylineConfig {
 #[derive(Debug, Clone)]
 pub struct ReferencePolyline {
     polyline: Polyline,
+    /// Per segment: the unit normal of the line fitted (principal axes) to the segment's
+    /// vertices and up to `NORMAL_HALF_WINDOW` more on each side along the same chain; a single
+    /// noisy segment between close beams has a badly tilted normal (1 cm noise on 3 cm spacing
+    /// tilts it by ~0.3 rad), which would hide a corridor's degeneracy.
+    normals: Vec<Vector2<f64>>,
 }
+
+/// Extra chain vertices on each side used for a segment's normal.
+const NORMAL_HALF_WINDOW: usize = 2;
 
 /// One point-to-line correspondence.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -88,8 +96,35 @@ impl ReferencePolyline {
                 needed: 2,
             });
         }
+        // Chain id of every vertex: consecutive joined vertices share one.
+        let mut chain = vec![usize::MAX; points.len()];
+        let mut next_id = 0;
+        for [a, b] in &indices {
+            let (a, b) = (*a as usize, *b as usize);
+            if chain[a] == usize::MAX {
+                chain[a] = next_id;
+                next_id += 1;
+            }
+            chain[b] = chain[a];
+        }
+        let normals = indices
+            .iter()
+            .map(|[a, b]| {
+                let (a, b) = (*a as usize, *b as usize);
+                let id = chain[a];
+                let lo = a.saturating_sub(NORMAL_HALF_WINDOW);
+                let hi = (b + NORMAL_HALF_WINDOW).min(points.len() - 1);
+                let nb: Vec<Point2<f64>> =
+                    (lo..=hi).filter(|i| chain[*i] == id).map(|i| points[i]).collect();
+                let d = points[b] - points[a];
+                let raw = Vector2::new(-d.y, d.x) / d.norm();
+                let fitted = fit_normal(&nb).unwrap_or(raw);
+                if fitted.dot(&raw) < 0.0 { -fitted } else { fitted }
+            })
+            .collect();
         Ok(Self {
             polyline: Polyline::new(points.to_vec(), Some(indices)),
+            normals,
         })
     }
 
@@ -105,13 +140,7 @@ impl ReferencePolyline {
         let (seg, (proj, _loc)) =
             CompositeShapeRef(&self.polyline).project_local_point_and_get_location(p, max_dist, false)?;
         let _: SegmentPointLocation = _loc;
-        let s = self.polyline.segment(seg);
-        let dir = s.b - s.a;
-        let len = dir.norm();
-        if len <= 0.0 {
-            return None;
-        }
-        let normal = Vector2::new(-dir.y, dir.x) / len;
+        let normal = *self.normals.get(seg as usize)?;
         Some(LineMatch {
             segment: seg,
             foot: proj.point,
@@ -121,6 +150,27 @@ impl ReferencePolyline {
     }
 }
 
+/// Unit normal of the principal-axes line through `pts` (None for fewer than 2 distinct points).
+fn fit_normal(pts: &[Point2<f64>]) -> Option<Vector2<f64>> {
+    if pts.len() < 2 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let mean = pts.iter().map(|p| p.coords).sum::<Vector2<f64>>() / n;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        let d = p.coords - mean;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    if sxx + syy <= 0.0 {
+        return None;
+    }
+    let phi = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    Some(Vector2::new(-phi.sin(), phi.cos()))
+}
+
 /// PL-ICP (Censi 2008). See the [module docs](self).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PointToLineIcp {
@@ -128,6 +178,27 @@ pub struct PointToLineIcp {
     pub config: IcpConfig,
     /// How the reference polyline is built.
     pub polyline: PolylineConfig,
+    /// Which covariance is reported.
+    pub covariance: CovarianceMode,
+}
+
+/// The covariance PL-ICP reports.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum CovarianceMode {
+    /// `σ̂² H⁻¹` from the residuals ([`super::covariance`]); treats the reference as exact, so it
+    /// is optimistic (about 2× in variance on the simulated room, see `tests/icp_covariance.rs`).
+    #[default]
+    Hessian,
+    /// Censi's closed form ("An accurate closed-form estimate of ICP's covariance", ICRA 2007):
+    /// `Cov = H⁻¹ (∂²J/∂x∂z) Σ_z (∂²J/∂x∂z)ᵀ H⁻¹` over the range readings `z` of *both* scans,
+    /// with the correspondences fixed at the solution; each reading has variance `σ²`
+    /// (`range_sigma`, or when `None` estimated from the residuals as
+    /// `Σ wᵢ rᵢ² / ((N − 3)/N · Σᵢ wᵢ ‖∂rᵢ/∂z‖²)`).
+    Censi {
+        /// Standard deviation of one range reading [m], if known.
+        range_sigma: Option<f64>,
+    },
 }
 
 impl PointToLineIcp {
@@ -137,6 +208,7 @@ impl PointToLineIcp {
         Self {
             config,
             polyline: PolylineConfig::default(),
+            covariance: CovarianceMode::Hessian,
         }
     }
 }
@@ -148,9 +220,11 @@ struct Pass {
     ss: f64,
     ss_plain: f64,
     n: usize,
+    w: Vec<f64>,
 }
 
 impl PointToLineIcp {
+    #[allow(clippy::too_many_arguments)]
     fn pass(
         &self,
         reference: &ReferencePolyline,
@@ -205,6 +279,7 @@ impl PointToLineIcp {
             ss,
             ss_plain,
             n,
+            w,
         })
     }
 }
@@ -240,7 +315,7 @@ impl ScanMatcher for PointToLineIcp {
         let mut pose = seed_pose(cfg, reference, current, initial_guess)?;
         let mut dmax = cfg.rejection.initial_dmax;
         let mut matches = Vec::with_capacity(current.len());
-        let mut converged = false;
+        let mut done_ok = false;
         let mut last_change = f64::INFINITY;
         let mut iterations = 0;
         while iterations < cfg.max_iterations {
@@ -254,14 +329,20 @@ impl ScanMatcher for PointToLineIcp {
                 });
             };
             pose = pose.compose(&SE2::exp(&step));
-            last_change = (step.fixed_rows::<2>(0).norm() / cfg.translation_tolerance)
-                .max(step[2].abs() / cfg.rotation_tolerance);
-            if last_change <= 1.0 {
-                converged = true;
+            let (done, change) = converged(
+                cfg,
+                iterations,
+                step.fixed_rows::<2>(0).norm(),
+                step[2],
+                last_change,
+            );
+            last_change = change;
+            if done {
+                done_ok = true;
                 break;
             }
         }
-        if !converged {
+        if !done_ok {
             return Err(MatchError::NotConverged {
                 iterations,
                 last_change,
@@ -269,7 +350,18 @@ impl ScanMatcher for PointToLineIcp {
         }
         let pass = self.pass(&polyline, current, &pose, &mut dmax, false, &mut matches, needed)?;
         let eig = check_degeneracy(&pass.h, ell, cfg.degeneracy_ratio)?;
-        let covariance = hessian_covariance(&pass.h, pass.ss, pass.n)?;
+        let covariance = match self.covariance {
+            CovarianceMode::Hessian => hessian_covariance(&pass.h, pass.ss, pass.n)?,
+            CovarianceMode::Censi { range_sigma } => censi_covariance(
+                &polyline,
+                reference,
+                current,
+                &pose,
+                &matches,
+                &pass,
+                range_sigma,
+            )?,
+        };
         Ok(Alignment {
             pose,
             covariance,
@@ -279,4 +371,66 @@ impl ScanMatcher for PointToLineIcp {
             hessian_eigenvalues: eig,
         })
     }
+}
+
+/// Censi's (2007) closed-form covariance for PL-ICP, see [`CovarianceMode::Censi`].
+///
+/// With `rᵢ = nᵢᵀ (X cᵢ − a)` and the segment `(q_j, q_{j+1})` hit at fraction `t`, the
+/// first-order sensitivities to the ranges along the beams (`cᵢ = zᵢ uᵢ`, `q_j = ζ_j v_j`, sensors
+/// at the frame origins) are `∂rᵢ/∂zᵢ = nᵢᵀ R uᵢ`, `∂rᵢ/∂ζ_j = −(1 − t) nᵢᵀ v_j` and
+/// `∂rᵢ/∂ζ_{j+1} = −t nᵢᵀ v_{j+1}`; `∂²J/∂x∂z_k = Σᵢ wᵢ Jᵢᵀ ∂rᵢ/∂z_k` (the Gauss-Newton part).
+fn censi_covariance(
+    polyline: &ReferencePolyline,
+    reference: &[Point2<f64>],
+    current: &[Point2<f64>],
+    pose: &SE2,
+    matches: &[Option<LineMatch>],
+    pass: &Pass,
+    range_sigma: Option<f64>,
+) -> Result<Matrix3<f64>, MatchError> {
+    let rot = pose.rotation().to_matrix();
+    let mut g_ref = vec![Vector3::zeros(); reference.len()];
+    let mut s = Matrix3::zeros();
+    let mut sens = 0.0;
+    for (i, m) in matches.iter().enumerate() {
+        let (Some(m), wi) = (m, pass.w[i]) else { continue };
+        if wi <= 0.0 {
+            continue;
+        }
+        let c = current[i];
+        let nb = rot.transpose() * m.normal;
+        let jrow = Vector3::new(nb.x, nb.y, nb.x * -c.y + nb.y * c.x);
+        let u = c.coords / c.coords.norm().max(1e-12);
+        let dr_dz = m.normal.dot(&(rot * u));
+        let g = jrow * (wi * dr_dz);
+        s += g * g.transpose();
+        let [ja, jb] = polyline.polyline.indices()[m.segment as usize];
+        let (qa, qb) = (reference[ja as usize], reference[jb as usize]);
+        let d = qb - qa;
+        let t = ((m.foot - qa).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
+        let va = qa.coords / qa.coords.norm().max(1e-12);
+        let vb = qb.coords / qb.coords.norm().max(1e-12);
+        let dra = -(1.0 - t) * m.normal.dot(&va);
+        let drb = -t * m.normal.dot(&vb);
+        g_ref[ja as usize] += jrow * (wi * dra);
+        g_ref[jb as usize] += jrow * (wi * drb);
+        sens += wi * (dr_dz * dr_dz + dra * dra + drb * drb);
+    }
+    for g in &g_ref {
+        s += g * g.transpose();
+    }
+    let n = pass.n;
+    if n <= 3 {
+        return Err(MatchError::TooFewCorrespondences { found: n, needed: 4 });
+    }
+    let sigma2 = match range_sigma {
+        Some(sig) => sig * sig,
+        None => pass.ss / (sens * (n - 3) as f64 / n as f64).max(f64::MIN_POSITIVE),
+    };
+    let h_inv = pass.h.try_inverse().ok_or(MatchError::Degenerate {
+        eigenvalues: Vector3::zeros(),
+        direction: Vector3::zeros(),
+    })?;
+    let cov = h_inv * s * h_inv * sigma2;
+    Ok(0.5 * (cov + cov.transpose()))
 }

@@ -16,7 +16,7 @@ use nalgebra::{Matrix2, Matrix3, Point2, RowVector3, Vector2};
 use super::correspondence::KdTree2;
 use super::covariance::{check_degeneracy, hessian_covariance};
 use super::{
-    Alignment, IcpConfig, MatchError, ScanMatcher, check_points, check_pose, rms_radius,
+    Alignment, IcpConfig, MatchError, ScanMatcher, check_points, converged, check_pose, rms_radius,
     seed_pose,
 };
 
@@ -94,10 +94,10 @@ fn correspond(
     }
 }
 
-/// The unit normal of the reference set at point `j`, from the principal axes of its `k`
+/// The unit normal of the reference set at point `j`, from the principal axes of its 12
 /// nearest neighbours (None when they are all one point).
 fn pca_normal(tree: &KdTree2, reference: &[Point2<f64>], j: usize) -> Option<Vector2<f64>> {
-    let nb = tree.k_nearest(&reference[j], 5);
+    let nb = tree.k_nearest(&reference[j], 12);
     if nb.len() < 2 {
         return None;
     }
@@ -151,7 +151,7 @@ impl ScanMatcher for PointToPointIcp {
         let mut dist = Vec::with_capacity(current.len());
         let mut p = Vec::with_capacity(current.len());
         let mut q = Vec::with_capacity(current.len());
-        let mut converged = false;
+        let mut done_ok = false;
         let mut last_change = f64::INFINITY;
         let mut iterations = 0;
         while iterations < cfg.max_iterations {
@@ -178,14 +178,20 @@ impl ScanMatcher for PointToPointIcp {
                 },
             )?;
             pose = inc.compose(&pose);
-            last_change = (inc.translation().norm() / cfg.translation_tolerance)
-                .max(inc.theta().abs() / cfg.rotation_tolerance);
-            if last_change <= 1.0 {
-                converged = true;
+            let (done, change) = converged(
+                cfg,
+                iterations,
+                inc.translation().norm(),
+                inc.theta(),
+                last_change,
+            );
+            last_change = change;
+            if done {
+                done_ok = true;
                 break;
             }
         }
-        if !converged {
+        if !done_ok {
             return Err(MatchError::NotConverged {
                 iterations,
                 last_change,
