@@ -154,7 +154,7 @@ impl Default for IcpConfig {
             kernel: Kernel::None,
             min_correspondences: 20,
             min_inlier_fraction: 0.3,
-            degeneracy_ratio: 2e-3,
+            degeneracy_ratio: 1e-2,
             search: None,
             correlative: CorrelativeConfig::default(),
         }
