@@ -30,7 +30,10 @@ fn sim_pairs() -> Vec<Pair> {
 }
 
 fn real_pairs() -> Vec<Pair> {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/laser/intel_excerpt.scans.txt");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/laser/intel_excerpt.scans.txt"
+    );
     let log = read_carmen(path, &CarmenOptions::default()).unwrap();
     let scans: Vec<Vec<Point2<f64>>> = log
         .records
@@ -40,20 +43,33 @@ fn real_pairs() -> Vec<Pair> {
             _ => None,
         })
         .collect();
-    scans.windows(2).map(|w| (w[0].clone(), w[1].clone())).collect()
+    scans
+        .windows(2)
+        .map(|w| (w[0].clone(), w[1].clone()))
+        .collect()
 }
 
 fn bench(c: &mut Criterion) {
     let matchers: Vec<(&str, Box<dyn ScanMatcher>)> = vec![
         (
             "point_to_point",
-            Box::new(PointToPointIcp::new(IcpConfig { max_iterations: 100, ..IcpConfig::default() })),
+            Box::new(PointToPointIcp::new(IcpConfig {
+                max_iterations: 100,
+                ..IcpConfig::default()
+            })),
         ),
-        ("point_to_line", Box::new(PointToLineIcp::new(IcpConfig::default()))),
+        (
+            "point_to_line",
+            Box::new(PointToLineIcp::new(IcpConfig::default())),
+        ),
         (
             "correlative+point_to_line",
             Box::new(PointToLineIcp::new(IcpConfig {
-                search: Some(SearchWindow { x: 0.5, y: 0.5, theta: 20f64.to_radians() }),
+                search: Some(SearchWindow {
+                    x: 0.5,
+                    y: 0.5,
+                    theta: 20f64.to_radians(),
+                }),
                 ..IcpConfig::default()
             })),
         ),

@@ -14,12 +14,18 @@ use estimate_sensors::readers::carmen::{CarmenOptions, CarmenRecord, read_carmen
 use estimate_sensors::scan_matching::{IcpConfig, PointToLineIcp, PointToPointIcp, ScanMatcher};
 use nalgebra::Point2;
 
+/// (reference points, current points, truth if known).
+type Pair = (Vec<Point2<f64>>, Vec<Point2<f64>>, Option<SE2>);
+
 fn pose_json(p: &SE2) -> String {
     format!("[{:.9}, {:.9}, {:.9}]", p.x(), p.y(), p.theta())
 }
 
 fn pts_json(p: &[Point2<f64>]) -> String {
-    let v: Vec<String> = p.iter().map(|q| format!("[{:.5},{:.5}]", q.x, q.y)).collect();
+    let v: Vec<String> = p
+        .iter()
+        .map(|q| format!("[{:.5},{:.5}]", q.x, q.y))
+        .collect();
     format!("[{}]", v.join(","))
 }
 
@@ -31,10 +37,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .find(|a| !a.starts_with("--"))
         .cloned()
         .unwrap_or_else(|| {
-            concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/laser/intel_excerpt.scans.txt").to_owned()
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/tests/data/laser/intel_excerpt.scans.txt"
+            )
+            .to_owned()
         });
     // (reference, current, truth if known)
-    let mut pairs: Vec<(Vec<Point2<f64>>, Vec<Point2<f64>>, Option<SE2>)> = Vec::new();
+    let mut pairs: Vec<Pair> = Vec::new();
     if sim {
         let cfg = LaserConfig {
             angle_min: -core::f64::consts::PI,
@@ -43,9 +53,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         let mut laser = LaserSim::new(World::room_with_furniture(), cfg, 11)?;
         for k in 0..20 {
-            let a = SE2::new(-2.0 + 0.15 * k as f64, -0.5 + 0.05 * k as f64, 0.1 * k as f64);
+            let a = SE2::new(
+                -2.0 + 0.15 * k as f64,
+                -0.5 + 0.05 * k as f64,
+                0.1 * k as f64,
+            );
             let b = a.compose(&SE2::new(0.2, 0.03, 0.08));
-            pairs.push((laser.scan_points(&a), laser.scan_points(&b), Some(true_alignment(&a, &b))));
+            pairs.push((
+                laser.scan_points(&a),
+                laser.scan_points(&b),
+                Some(true_alignment(&a, &b)),
+            ));
         }
     } else {
         let log = read_carmen(&path, &CarmenOptions::default())?;
@@ -62,7 +80,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     let matchers: Vec<Box<dyn ScanMatcher>> = vec![
-        Box::new(PointToPointIcp::new(IcpConfig { max_iterations: 100, ..IcpConfig::default() })),
+        Box::new(PointToPointIcp::new(IcpConfig {
+            max_iterations: 100,
+            ..IcpConfig::default()
+        })),
         Box::new(PointToLineIcp::new(IcpConfig::default())),
     ];
     let mut out = Vec::new();
@@ -116,6 +137,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             )
         })
         .collect();
-    println!("{{\"matchers\": {{{}}}, \"inputs\": [{}]}}", out.join(", "), pj.join(", "));
+    println!(
+        "{{\"matchers\": {{{}}}, \"inputs\": [{}]}}",
+        out.join(", "),
+        pj.join(", ")
+    );
     Ok(())
 }

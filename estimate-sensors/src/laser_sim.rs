@@ -46,7 +46,9 @@ impl World {
         for (k, (a, b)) in segments.iter().enumerate() {
             let finite = [a.x, a.y, b.x, b.y].iter().all(|v| v.is_finite());
             if !finite || (b - a).norm() <= 0.0 {
-                return Err(LaserSimError::BadWorld(format!("segment {k} is degenerate")));
+                return Err(LaserSimError::BadWorld(format!(
+                    "segment {k} is degenerate"
+                )));
             }
             let i = vertices.len() as u32;
             vertices.push(*a);
@@ -98,10 +100,30 @@ impl World {
             (5.0, 4.0),
             (-5.0, 4.0),
         ]);
-        s.extend(Self::ring(&[(2.0, 1.0), (3.2, 1.0), (3.2, 1.8), (2.0, 1.8)])); // table
-        s.extend(Self::ring(&[(-4.5, 2.5), (-3.0, 2.5), (-3.0, 3.6), (-4.5, 3.6)])); // cabinet
-        s.extend(Self::ring(&[(-1.2, -1.5), (-0.8, -1.5), (-0.8, -1.1), (-1.2, -1.1)])); // pillar
-        s.extend(Self::ring(&[(3.6, -3.0), (4.6, -2.6), (4.2, -1.6), (3.2, -2.0)])); // sofa (rotated)
+        s.extend(Self::ring(&[
+            (2.0, 1.0),
+            (3.2, 1.0),
+            (3.2, 1.8),
+            (2.0, 1.8),
+        ])); // table
+        s.extend(Self::ring(&[
+            (-4.5, 2.5),
+            (-3.0, 2.5),
+            (-3.0, 3.6),
+            (-4.5, 3.6),
+        ])); // cabinet
+        s.extend(Self::ring(&[
+            (-1.2, -1.5),
+            (-0.8, -1.5),
+            (-0.8, -1.1),
+            (-1.2, -1.1),
+        ])); // pillar
+        s.extend(Self::ring(&[
+            (3.6, -3.0),
+            (4.6, -2.6),
+            (4.2, -1.6),
+            (3.2, -2.0),
+        ])); // sofa (rotated)
         s.extend(Self::ring(&[(-2.0, 3.0), (-1.4, 3.4), (-1.9, 3.8)])); // plant stand
         Self::from_known(&s)
     }
@@ -110,7 +132,12 @@ impl World {
     /// with a range below ~25 m the scans are two parallel lines, degenerate along x.
     #[must_use]
     pub fn corridor() -> Self {
-        Self::from_known(&Self::ring(&[(-30.0, -1.0), (30.0, -1.0), (30.0, 1.0), (-30.0, 1.0)]))
+        Self::from_known(&Self::ring(&[
+            (-30.0, -1.0),
+            (30.0, -1.0),
+            (30.0, 1.0),
+            (-30.0, 1.0),
+        ]))
     }
 
     /// An L-shaped hallway, 2 m wide: one leg along x from (−6, −1) to (5, 1), the other along y
@@ -293,7 +320,8 @@ impl LaserSim {
             let a = pose.theta() + c.angle_min + i as f64 * c.angle_increment;
             let dir = Vector2::new(a.cos(), a.sin());
             let hit = self.world.cast(&origin, &dir, c.max_range);
-            let dropped = c.dropout_probability > 0.0 && self.rng.random::<f64>() < c.dropout_probability;
+            let dropped =
+                c.dropout_probability > 0.0 && self.rng.random::<f64>() < c.dropout_probability;
             let r = match (hit, dropped) {
                 (Some(r), false) => {
                     let e = self.noise.map_or(0.0, |n| n.sample(&mut self.rng));

@@ -5,11 +5,11 @@
 //! (`q ≈ R p + t`), its covariance in the `(x, y, θ)` right-perturbation tangent of
 //! `estimate-manifold`'s [`SE2`] (`X ⊕ ξ = X · Exp(ξ)`), and the diagnostics of the run.
 //!
-//! - [`PointToPointIcp`]: ICP with closest points as in seed 001 (Balakirsky et al., "Stable
+//! - [`PointToPointIcp`], ICP with closest points as in seed 001 (Balakirsky et al., "Stable
 //!   navigation solutions for robots in complex environments", Sec. III-C): Zhang's (1994)
 //!   adaptive `D_max` rejection, weighted least squares (eq. 6), the closed-form SVD solution
 //!   `R = V Uᵀ`, `T = q_c − R p_c`, and termination on the change of `(R, T)`.
-//! - [`PointToLineIcp`]: PL-ICP (Censi, "An ICP variant using a point-to-line metric", ICRA 2008)
+//! - [`PointToLineIcp`], PL-ICP (Censi, "An ICP variant using a point-to-line metric", ICRA 2008)
 //!   against a parry2d [`Polyline`](parry2d_f64::shape::Polyline) through the reference scan,
 //!   solved by Gauss-Newton on SE(2).
 //! - Both take a correspondence [`Kernel`] (trimmed, Huber, Cauchy) on top of the `D_max` gate,
@@ -35,7 +35,7 @@ use nalgebra::{Matrix3, Point2, Vector3};
 use serde::{Deserialize, Serialize};
 
 pub use correlative::{CorrelativeConfig, SearchWindow, correlative_search};
-pub use correspondence::{Kernel, KdTree2, ZhangRejection};
+pub use correspondence::{KdTree2, Kernel, ZhangRejection};
 pub use point_to_line::{CovarianceMode, PointToLineIcp, PolylineConfig, ReferencePolyline};
 pub use point_to_point::{PointToPointIcp, weighted_svd_alignment};
 
@@ -207,7 +207,9 @@ pub(crate) fn converged(
 /// Check that a point set is non-empty and finite.
 pub(crate) fn check_points(name: &str, points: &[Point2<f64>]) -> Result<(), MatchError> {
     if points.is_empty() {
-        return Err(MatchError::InvalidInput(format!("{name} scan has no points")));
+        return Err(MatchError::InvalidInput(format!(
+            "{name} scan has no points"
+        )));
     }
     if let Some(i) = points
         .iter()
@@ -240,10 +242,14 @@ pub(crate) fn seed_pose(
     initial_guess: &SE2,
 ) -> Result<SE2, MatchError> {
     match &config.search {
-        Some(window) => {
-            correlative_search(reference, current, initial_guess, window, &config.correlative)
-                .map(|r| r.pose)
-        }
+        Some(window) => correlative_search(
+            reference,
+            current,
+            initial_guess,
+            window,
+            &config.correlative,
+        )
+        .map(|r| r.pose),
         None => Ok(*initial_guess),
     }
 }

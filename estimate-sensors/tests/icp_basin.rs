@@ -2,7 +2,7 @@
 //! (0°, 5°, 10°, 20°, 30°, 45°) and translation error (0, 0.2, 0.5, 1.0 m), 20 seeded trials per
 //! cell; print the success-rate table and the basin (largest errors converging in ≥ 95%), and
 //! assert a conservative basin per matcher.
-#![allow(clippy::unwrap_used)]
+#![allow(clippy::unwrap_used, clippy::needless_range_loop)]
 
 #[path = "support/icp_common.rs"]
 mod icp_common;
@@ -49,7 +49,10 @@ fn sweep(matcher: &dyn ScanMatcher) -> [[f64; 4]; 6] {
     );
     println!("rot\\trans   0.0 m   0.2 m   0.5 m   1.0 m");
     for (ri, rot) in ROT_DEG.iter().enumerate() {
-        let row: Vec<String> = table[ri].iter().map(|v| format!("{:6.0}%", 100.0 * v)).collect();
+        let row: Vec<String> = table[ri]
+            .iter()
+            .map(|v| format!("{:6.0}%", 100.0 * v))
+            .collect();
         println!("{rot:5.0}°   {}", row.join(" "));
     }
     table
@@ -70,7 +73,10 @@ fn report_basin(name: &str, table: &[[f64; 4]; 6]) {
             }
         }
     }
-    println!("{name} basin (≥ 95% in the whole box up to): {}", best.join(", "));
+    println!(
+        "{name} basin (≥ 95% in the whole box up to): {}",
+        best.join(", ")
+    );
 }
 
 #[test]
@@ -81,7 +87,10 @@ fn point_to_point_basin() {
     });
     let table = sweep(&m);
     report_basin("point_to_point", &table);
-    assert!(holds(&table, 0, 1), "point-to-point must converge at 0° / 0.2 m");
+    assert!(
+        holds(&table, 0, 1),
+        "point-to-point must converge at 0° / 0.2 m"
+    );
 }
 
 #[test]
@@ -104,5 +113,8 @@ fn correlative_seeded_basin() {
     });
     let table = sweep(&m);
     report_basin("correlative+point_to_line", &table);
-    assert!(holds(&table, 5, 3), "correlative-seeded PL-ICP must converge at 45° / 1 m");
+    assert!(
+        holds(&table, 5, 3),
+        "correlative-seeded PL-ICP must converge at 45° / 1 m"
+    );
 }

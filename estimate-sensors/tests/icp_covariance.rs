@@ -7,7 +7,9 @@
 use estimate_core::metrics::nees::nees_bounds;
 use estimate_manifold::{LieGroup, Manifold, SE2};
 use estimate_sensors::laser_sim::{LaserConfig, LaserSim, World, true_alignment};
-use estimate_sensors::scan_matching::{CovarianceMode, IcpConfig, PointToLineIcp, PointToPointIcp, ScanMatcher};
+use estimate_sensors::scan_matching::{
+    CovarianceMode, IcpConfig, PointToLineIcp, PointToPointIcp, ScanMatcher,
+};
 
 const TRIALS: usize = 200;
 
@@ -27,8 +29,13 @@ fn mean_nees(
     for seed in 0..TRIALS as u64 {
         let mut sim = LaserSim::new(world.clone(), config, 9000 + seed).unwrap();
         let reference = if exact_reference {
-            let exact = LaserConfig { range_sigma: 0.0, ..config };
-            LaserSim::new(world.clone(), exact, 0).unwrap().scan_points(&a)
+            let exact = LaserConfig {
+                range_sigma: 0.0,
+                ..config
+            };
+            LaserSim::new(world.clone(), exact, 0)
+                .unwrap()
+                .scan_points(&a)
         } else {
             sim.scan_points(&a)
         };
@@ -58,21 +65,30 @@ fn point_to_line_covariance_is_consistent() {
     let mut censi = PointToLineIcp::new(IcpConfig::default());
     censi.covariance = CovarianceMode::Censi { range_sigma: None };
     let mut censi_known = censi.clone();
-    censi_known.covariance = CovarianceMode::Censi { range_sigma: Some(0.01) };
+    censi_known.covariance = CovarianceMode::Censi {
+        range_sigma: Some(0.01),
+    };
     for (a, b) in poses() {
         let nees_h = mean_nees(&hess, &world, a, b, LaserConfig::default(), false);
-        println!("point_to_line σ̂²H⁻¹ mean NEES over {TRIALS} trials = {nees_h:.3} (95% bounds [{lo:.3}, {hi:.3}])");
+        println!(
+            "point_to_line σ̂²H⁻¹ mean NEES over {TRIALS} trials = {nees_h:.3} (95% bounds [{lo:.3}, {hi:.3}])"
+        );
         let nees_k = mean_nees(&censi_known, &world, a, b, LaserConfig::default(), false);
         println!("point_to_line Censi (σ known) mean NEES over {TRIALS} trials = {nees_k:.3}");
         let nees = mean_nees(&censi, &world, a, b, LaserConfig::default(), false);
-        println!("point_to_line Censi (σ estimated) mean NEES over {TRIALS} trials = {nees:.3} (95% bounds [{lo:.3}, {hi:.3}])");
+        println!(
+            "point_to_line Censi (σ estimated) mean NEES over {TRIALS} trials = {nees:.3} (95% bounds [{lo:.3}, {hi:.3}])"
+        );
         // Honest status: neither covariance reaches the χ² interval on this world. The excess
         // remains with a noise-free reference (see `exact_reference_...`), so it is the
         // discretisation bias of the polyline (corners cut between beams), which no covariance
         // of the noise can hold. Asserted: Censi's form is the closer one and within 2× of
         // consistency; the χ² interval is asserted where it holds (the Monte Carlo spread
         // about the mean, below).
-        assert!(nees > lo && nees < 2.0 * hi, "Censi NEES {nees} beyond 2× the upper bound {hi}");
+        assert!(
+            nees > lo && nees < 2.0 * hi,
+            "Censi NEES {nees} beyond 2× the upper bound {hi}"
+        );
         assert!(nees < nees_h, "Censi must be less optimistic than σ̂²H⁻¹");
         let _ = nees_k;
     }
@@ -90,7 +106,9 @@ fn point_to_point_covariance_report() {
     });
     for (a, b) in poses() {
         let nees = mean_nees(&m, &world, a, b, LaserConfig::default(), false);
-        println!("point_to_point mean NEES over {TRIALS} trials = {nees:.3} (95% bounds [{lo:.3}, {hi:.3}])");
+        println!(
+            "point_to_point mean NEES over {TRIALS} trials = {nees:.3} (95% bounds [{lo:.3}, {hi:.3}])"
+        );
     }
 }
 
@@ -101,7 +119,12 @@ fn exact_reference_covariance_is_consistent() {
     let hess = PointToLineIcp::new(IcpConfig::default());
     for (a, b) in poses() {
         let nees = mean_nees(&hess, &world, a, b, LaserConfig::default(), true);
-        println!("point_to_line, noise-free reference: σ̂²H⁻¹ mean NEES = {nees:.3} (95% bounds [{lo:.3}, {hi:.3}])");
-        assert!(nees > lo && nees < 2.0 * hi, "noise-free reference NEES {nees}");
+        println!(
+            "point_to_line, noise-free reference: σ̂²H⁻¹ mean NEES = {nees:.3} (95% bounds [{lo:.3}, {hi:.3}])"
+        );
+        assert!(
+            nees > lo && nees < 2.0 * hi,
+            "noise-free reference NEES {nees}"
+        );
     }
 }

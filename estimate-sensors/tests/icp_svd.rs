@@ -46,19 +46,41 @@ fn brute(p: &[Point2<f64>], q: &[Point2<f64>], w: &[f64]) -> SE2 {
 fn svd_step_matches_brute_force() {
     let mut rng = SmallRng::seed_from_u64(1);
     for trial in 0..5 {
-        let truth = SE2::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-2.0..2.0));
-        let p: Vec<Point2<f64>> = (0..8).map(|_| Point2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0))).collect();
+        let truth = SE2::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-2.0..2.0),
+        );
+        let p: Vec<Point2<f64>> = (0..8)
+            .map(|_| Point2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0)))
+            .collect();
         let q: Vec<Point2<f64>> = p
             .iter()
-            .map(|pi| Point2::from(truth.act(&pi.coords) + Vector2::new(rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1))))
+            .map(|pi| {
+                Point2::from(
+                    truth.act(&pi.coords)
+                        + Vector2::new(rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1)),
+                )
+            })
             .collect();
-        let w: Vec<f64> = (0..8).map(|i| if i == 3 { 0.0 } else { rng.random_range(0.5..2.0) }).collect();
+        let w: Vec<f64> = (0..8)
+            .map(|i| {
+                if i == 3 {
+                    0.0
+                } else {
+                    rng.random_range(0.5..2.0)
+                }
+            })
+            .collect();
         let svd = weighted_svd_alignment(&p, &q, &w).unwrap();
         let bf = brute(&p, &q, &w);
         let (cs, cb) = (cost(&svd, &p, &q, &w), cost(&bf, &p, &q, &w));
         assert!(cs <= cb + 1e-9, "trial {trial}: svd cost {cs} > brute {cb}");
         let d = svd.inverse().compose(&bf);
-        assert!(d.translation().norm() < 1e-4 && d.theta().abs() < 1e-4, "trial {trial}: {svd} vs {bf}");
+        assert!(
+            d.translation().norm() < 1e-4 && d.theta().abs() < 1e-4,
+            "trial {trial}: {svd} vs {bf}"
+        );
     }
 }
 
@@ -67,7 +89,10 @@ fn reflection_is_fixed_for_collinear_points() {
     // Mirror-symmetric collinear sets: the unconstrained SVD can return a reflection.
     let p: Vec<Point2<f64>> = (0..5).map(|i| Point2::new(i as f64, 0.0)).collect();
     let truth = SE2::new(0.5, -0.2, 2.5);
-    let q: Vec<Point2<f64>> = p.iter().map(|pi| Point2::from(truth.act(&pi.coords))).collect();
+    let q: Vec<Point2<f64>> = p
+        .iter()
+        .map(|pi| Point2::from(truth.act(&pi.coords)))
+        .collect();
     let x = weighted_svd_alignment(&p, &q, &[1.0; 5]).unwrap();
     assert!(x.rotation().to_matrix().determinant() > 0.0);
     assert!(cost(&x, &p, &q, &[1.0; 5]) < 1e-20);
@@ -77,16 +102,25 @@ fn reflection_is_fixed_for_collinear_points() {
 #[test]
 fn kd_tree_matches_linear_scan() {
     let mut rng = SmallRng::seed_from_u64(2);
-    let pts: Vec<Point2<f64>> = (0..500).map(|_| Point2::new(rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0))).collect();
+    let pts: Vec<Point2<f64>> = (0..500)
+        .map(|_| Point2::new(rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0)))
+        .collect();
     let tree = KdTree2::new(&pts);
     for _ in 0..200 {
         let q = Point2::new(rng.random_range(-6.0..6.0), rng.random_range(-6.0..6.0));
         let (j, d) = tree.nearest(&q, f64::INFINITY).unwrap();
-        let dmin = pts.iter().map(|p| (p - q).norm()).fold(f64::INFINITY, f64::min);
+        let dmin = pts
+            .iter()
+            .map(|p| (p - q).norm())
+            .fold(f64::INFINITY, f64::min);
         assert!((d - dmin).abs() < 1e-12 && ((pts[j] - q).norm() - dmin).abs() < 1e-12);
         let mut all: Vec<f64> = pts.iter().map(|p| (p - q).norm()).collect();
         all.sort_by(f64::total_cmp);
-        let mut knn: Vec<f64> = tree.k_nearest(&q, 7).iter().map(|i| (pts[*i] - q).norm()).collect();
+        let mut knn: Vec<f64> = tree
+            .k_nearest(&q, 7)
+            .iter()
+            .map(|i| (pts[*i] - q).norm())
+            .collect();
         knn.sort_by(f64::total_cmp);
         assert_eq!(knn.len(), 7);
         for (a, b) in knn.iter().zip(&all) {
@@ -98,7 +132,11 @@ fn kd_tree_matches_linear_scan() {
 
 #[test]
 fn zhang_rule_branches() {
-    let z = ZhangRejection { resolution: 0.1, initial_dmax: 1.0, min_dmax: 0.001 };
+    let z = ZhangRejection {
+        resolution: 0.1,
+        initial_dmax: 1.0,
+        min_dmax: 0.001,
+    };
     // μ = 0.05 < D: μ + 3σ.
     let d = [0.04, 0.06];
     let sigma = (2.0f64 * 0.01f64.powi(2)).sqrt();

@@ -44,7 +44,9 @@ impl SearchWindow {
         if ok {
             Ok(())
         } else {
-            Err(MatchError::InvalidInput(format!("bad search window {self:?}")))
+            Err(MatchError::InvalidInput(format!(
+                "bad search window {self:?}"
+            )))
         }
     }
 }
@@ -80,7 +82,10 @@ impl CorrelativeConfig {
     /// # Errors
     /// [`MatchError::InvalidInput`] for non-positive values.
     pub fn validate(&self) -> Result<(), MatchError> {
-        if self.resolution > 0.0 && self.sigma > 0.0 && self.coarse_factor >= 1 && self.max_points >= 3
+        if self.resolution > 0.0
+            && self.sigma > 0.0
+            && self.coarse_factor >= 1
+            && self.max_points >= 3
         {
             Ok(())
         } else {

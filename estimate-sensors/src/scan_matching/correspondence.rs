@@ -54,7 +54,9 @@ impl KdTree2 {
     pub fn k_nearest(&self, q: &Point2<f64>, k: usize) -> Vec<usize> {
         let mut heap: Vec<(f64, usize)> = Vec::with_capacity(k + 1);
         self.search_k(q, 0, self.points.len(), 0, k, &mut heap);
-        heap.into_iter().map(|(_, i)| self.index[i] as usize).collect()
+        heap.into_iter()
+            .map(|(_, i)| self.index[i] as usize)
+            .collect()
     }
 
     fn search(&self, q: &Point2<f64>, lo: usize, hi: usize, depth: usize, best: &mut (usize, f64)) {

@@ -50,7 +50,8 @@ pub fn check_degeneracy(
     ratio: f64,
 ) -> Result<Vector3<f64>, MatchError> {
     let (values, vectors) = scaled_eigen(h, ell);
-    let ok = values.iter().all(|v| v.is_finite()) && values[2] > 0.0 && values[0] >= ratio * values[2];
+    let ok =
+        values.iter().all(|v| v.is_finite()) && values[2] > 0.0 && values[0] >= ratio * values[2];
     if ok && values[0] > 0.0 {
         Ok(values)
     } else {

@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use super::covariance::{check_degeneracy, hessian_covariance};
 use super::{
-    Alignment, IcpConfig, MatchError, ScanMatcher, check_points, converged, check_pose, rms_radius,
+    Alignment, IcpConfig, MatchError, ScanMatcher, check_points, check_pose, converged, rms_radius,
     seed_pose,
 };
 
@@ -114,12 +114,18 @@ impl ReferencePolyline {
                 let id = chain[a];
                 let lo = a.saturating_sub(NORMAL_HALF_WINDOW);
                 let hi = (b + NORMAL_HALF_WINDOW).min(points.len() - 1);
-                let nb: Vec<Point2<f64>> =
-                    (lo..=hi).filter(|i| chain[*i] == id).map(|i| points[i]).collect();
+                let nb: Vec<Point2<f64>> = (lo..=hi)
+                    .filter(|i| chain[*i] == id)
+                    .map(|i| points[i])
+                    .collect();
                 let d = points[b] - points[a];
                 let raw = Vector2::new(-d.y, d.x) / d.norm();
                 let fitted = fit_normal(&nb).unwrap_or(raw);
-                if fitted.dot(&raw) < 0.0 { -fitted } else { fitted }
+                if fitted.dot(&raw) < 0.0 {
+                    -fitted
+                } else {
+                    fitted
+                }
             })
             .collect();
         Ok(Self {
@@ -137,8 +143,8 @@ impl ReferencePolyline {
     /// The closest segment to `p` within `max_dist`.
     #[must_use]
     pub fn project(&self, p: &Point2<f64>, max_dist: f64) -> Option<LineMatch> {
-        let (seg, (proj, _loc)) =
-            CompositeShapeRef(&self.polyline).project_local_point_and_get_location(p, max_dist, false)?;
+        let (seg, (proj, _loc)) = CompositeShapeRef(&self.polyline)
+            .project_local_point_and_get_location(p, max_dist, false)?;
         let _: SegmentPointLocation = _loc;
         let normal = *self.normals.get(seg as usize)?;
         Some(LineMatch {
@@ -320,7 +326,15 @@ impl ScanMatcher for PointToLineIcp {
         let mut iterations = 0;
         while iterations < cfg.max_iterations {
             iterations += 1;
-            let pass = self.pass(&polyline, current, &pose, &mut dmax, true, &mut matches, needed)?;
+            let pass = self.pass(
+                &polyline,
+                current,
+                &pose,
+                &mut dmax,
+                true,
+                &mut matches,
+                needed,
+            )?;
             check_degeneracy(&pass.h, ell, cfg.degeneracy_ratio)?;
             let Some(step) = pass.h.cholesky().map(|c| c.solve(&(-pass.g))) else {
                 return Err(MatchError::Degenerate {
@@ -348,7 +362,15 @@ impl ScanMatcher for PointToLineIcp {
                 last_change,
             });
         }
-        let pass = self.pass(&polyline, current, &pose, &mut dmax, false, &mut matches, needed)?;
+        let pass = self.pass(
+            &polyline,
+            current,
+            &pose,
+            &mut dmax,
+            false,
+            &mut matches,
+            needed,
+        )?;
         let eig = check_degeneracy(&pass.h, ell, cfg.degeneracy_ratio)?;
         let covariance = match self.covariance {
             CovarianceMode::Hessian => hessian_covariance(&pass.h, pass.ss, pass.n)?,
@@ -393,7 +415,9 @@ fn censi_covariance(
     let mut s = Matrix3::zeros();
     let mut sens = 0.0;
     for (i, m) in matches.iter().enumerate() {
-        let (Some(m), wi) = (m, pass.w[i]) else { continue };
+        let (Some(m), wi) = (m, pass.w[i]) else {
+            continue;
+        };
         if wi <= 0.0 {
             continue;
         }
@@ -421,7 +445,10 @@ fn censi_covariance(
     }
     let n = pass.n;
     if n <= 3 {
-        return Err(MatchError::TooFewCorrespondences { found: n, needed: 4 });
+        return Err(MatchError::TooFewCorrespondences {
+            found: n,
+            needed: 4,
+        });
     }
     let sigma2 = match range_sigma {
         Some(sig) => sig * sig,

@@ -16,7 +16,7 @@ use nalgebra::{Matrix2, Matrix3, Point2, RowVector3, Vector2};
 use super::correspondence::KdTree2;
 use super::covariance::{check_degeneracy, hessian_covariance};
 use super::{
-    Alignment, IcpConfig, MatchError, ScanMatcher, check_points, converged, check_pose, rms_radius,
+    Alignment, IcpConfig, MatchError, ScanMatcher, check_points, check_pose, converged, rms_radius,
     seed_pose,
 };
 
@@ -33,7 +33,7 @@ pub fn weighted_svd_alignment(p: &[Point2<f64>], q: &[Point2<f64>], w: &[f64]) -
         return None;
     }
     let sw: f64 = w.iter().sum();
-    if !(sw > 0.0) {
+    if sw.is_nan() || sw <= 0.0 {
         return None;
     }
     let mut pc = Vector2::zeros();
@@ -102,7 +102,11 @@ fn pca_normal(tree: &KdTree2, reference: &[Point2<f64>], j: usize) -> Option<Vec
         return None;
     }
     let n = nb.len() as f64;
-    let mean = nb.iter().map(|i| reference[*i].coords).sum::<Vector2<f64>>() / n;
+    let mean = nb
+        .iter()
+        .map(|i| reference[*i].coords)
+        .sum::<Vector2<f64>>()
+        / n;
     let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
     for i in &nb {
         let d = reference[*i].coords - mean;
@@ -171,12 +175,8 @@ impl ScanMatcher for PointToPointIcp {
                 p.push(moved[i]);
                 q.push(pr.map_or(moved[i], |(j, _)| reference[j]));
             }
-            let inc = weighted_svd_alignment(&p, &q, &w).ok_or(
-                MatchError::TooFewCorrespondences {
-                    found: 0,
-                    needed,
-                },
-            )?;
+            let inc = weighted_svd_alignment(&p, &q, &w)
+                .ok_or(MatchError::TooFewCorrespondences { found: 0, needed })?;
             pose = inc.compose(&pose);
             let (done, change) = converged(
                 cfg,
@@ -222,7 +222,8 @@ impl ScanMatcher for PointToPointIcp {
             // ∂(X·Exp(ξ)·c)/∂ξ = R [I | J c], J = [[0, −1], [1, 0]].
             let jc = Vector2::new(-c.y, c.x);
             let mut a = nalgebra::Matrix2x3::zeros();
-            a.fixed_view_mut::<2, 2>(0, 0).copy_from(&Matrix2::identity());
+            a.fixed_view_mut::<2, 2>(0, 0)
+                .copy_from(&Matrix2::identity());
             a.set_column(2, &jc);
             h += a.transpose() * a * wi;
             ss += wi * d * d;
