@@ -44,6 +44,9 @@ pub enum Initialization {
     /// Compose the odometry edges `i → i+1` from the identity at the first pose, then the other
     /// edges breadth-first for poses the odometry chain does not reach (see [`init`]).
     Odometry,
+    /// Chordal initialisation (rotation relaxation projected onto SO(n), then translations by
+    /// linear least squares; see [`init::chordal`](crate::init::chordal)). Ignores the vertices.
+    Chordal,
 }
 
 /// Why a graph could not be built from a file.
@@ -169,7 +172,7 @@ impl FactorGraph {
         let use_vertices = match init {
             Initialization::Auto => !file.vertices.is_empty(),
             Initialization::Vertices => true,
-            Initialization::Odometry => false,
+            Initialization::Odometry | Initialization::Chordal => false,
         };
         if use_vertices {
             let by_id: BTreeMap<u64, &FileVertex> =
@@ -193,6 +196,8 @@ impl FactorGraph {
                     }
                 }
             }
+        } else if init == Initialization::Chordal {
+            graph.values = init::chordal(file, root)?;
         } else {
             graph.values = init::odometry(file, root)?;
         }

@@ -3,8 +3,12 @@
 //! The first pose is the identity; each pose `k` reached by an odometry edge `k−1 → k` from an
 //! already placed pose is `X_k = X_{k−1} · Z`. Poses the odometry chain does not reach are placed
 //! breadth-first through any other edge (`X_j = X_i · Z` forwards, `X_i = X_j · Z⁻¹` backwards),
-//! so files whose ids skip numbers still initialise. Chordal initialisation is not implemented
-//! yet.
+//! so files whose ids skip numbers still initialise. [`chordal`] (the rotation relaxation of
+//! Martinec & Pajdla 2007 / Carlone et al. 2015) is the alternative for noisy rotations.
+
+pub mod chordal;
+
+pub use chordal::chordal;
 
 use std::collections::{BTreeMap, VecDeque};
 

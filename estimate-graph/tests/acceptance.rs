@@ -29,7 +29,15 @@ fn path(name: &str) -> String {
 fn run(name: &str, init: Initialization, solver: Solver) -> f64 {
     let reference = REFERENCE.iter().find(|(n, _)| *n == name).unwrap().1;
     let t = Instant::now();
-    let out = optimize_file(path(name), &OptimizeOptions { solver, init }).unwrap();
+    let out = optimize_file(
+        path(name),
+        &OptimizeOptions {
+            solver,
+            init,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let r = &out.report;
     let rel = (r.final_cost - reference) / reference;
     eprintln!(
