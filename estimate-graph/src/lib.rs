@@ -17,18 +17,27 @@
 //! Conventions (DESIGN.md): right perturbations `X ⊕ ξ = X · Exp(ξ)`; the pose-graph residual
 //! `r = Log(Z⁻¹ · Xi⁻¹ · Xj)`; cost `½ Σ rᵀ Ω r` (GTSAM's `graph.error`, half of g2o's χ²).
 
+pub mod certification;
+pub mod epgo;
 pub mod graph;
 pub mod init;
 pub mod io;
 pub mod linear;
 pub mod optimizer;
 mod pose_between;
+pub mod product_graph;
+pub mod rgd;
 mod run;
+pub mod sim;
 
 pub use graph::{FactorGraph, GraphBuildError, Initialization, pose_key};
 pub use optimizer::{
     Damping, GnParams, LmParams, OptimizeError, OptimizeReport, Problem, StepInfo,
     TerminationReason, gauss_newton, levenberg_marquardt,
 };
+pub use certification::{Certificate, CertifyParams, certify};
+pub use epgo::{EpgoParams, EpgoReport, epgo};
+pub use product_graph::{ProductGraph, Weighting};
+pub use rgd::{RgdParams, RgdReport, riemannian_gradient_descent};
 pub use pose_between::{BetweenSE2, BetweenSE3, PoseBetween};
 pub use run::{FileOptimization, OptimizeFileError, OptimizeOptions, Solver, optimize_file};

@@ -19,6 +19,10 @@ pub enum Solver {
     Lm(LmParams),
     /// Gauss-Newton.
     Gn(GnParams),
+    /// RPGO: Riemannian gradient descent on `(SO(3) × R³)ⁿ` (seed 002, eq. 7).
+    Rgd(crate::rgd::RgdParams),
+    /// EPGO: LM on the quaternion-vector parameterisation (seed 002, eq. 6).
+    Epgo(crate::epgo::EpgoParams),
 }
 
 impl Default for Solver {
@@ -48,8 +52,11 @@ pub struct FileOptimization {
     pub poses: usize,
     /// The number of edges.
     pub edges: usize,
-    /// The optimiser's report.
+    /// The optimiser's report (`final_cost` is always the SE-Log cost of DESIGN.md).
     pub report: OptimizeReport,
+    /// For `rgd`/`epgo`: the cost they minimise, `f = Σ g_e` (seed 002, eqs. 2 and 4), as
+    /// `(initial, final)`; `None` for the SE-Log solvers.
+    pub product_cost: Option<(f64, f64)>,
 }
 
 /// Why [`optimize_file`] failed.
@@ -66,6 +73,14 @@ pub enum OptimizeFileError {
         file: String,
         /// The error.
         source: GraphBuildError,
+    },
+    /// The `rgd`/`epgo` solver rejected the problem.
+    #[error("{file}: {reason}")]
+    ProductSolver {
+        /// The file.
+        file: String,
+        /// What went wrong.
+        reason: String,
     },
     /// The optimiser rejected the problem.
     #[error("{file}: {source}")]
@@ -94,16 +109,48 @@ pub fn optimize_file(
             file: name.clone(),
             source,
         })?;
+    let mut product_cost = None;
     let report = match &options.solver {
         Solver::Lm(p) => levenberg_marquardt(&mut graph, p),
         Solver::Gn(p) => gauss_newton(&mut graph, p),
+        Solver::Rgd(_) | Solver::Epgo(_) => {
+            let (report, costs) = product_solve(&file, &mut graph, &options.solver)
+                .map_err(|reason| OptimizeFileError::ProductSolver {
+                    file: name.clone(),
+                    reason,
+                })?;
+            product_cost = Some(costs);
+            Ok(report)
+        }
     }
     .map_err(|source| OptimizeFileError::Optimize { file: name, source })?;
     Ok(FileOptimization {
+        product_cost,
         poses: graph.values.len(),
         edges: file.edges.len(),
         file,
         graph,
         report,
     })
+}
+
+/// Runs `rgd`/`epgo` on the product-manifold view of `graph` and writes the poses back.
+fn product_solve(
+    file: &PoseGraphFile,
+    graph: &mut FactorGraph,
+    solver: &Solver,
+) -> Result<(OptimizeReport, (f64, f64)), String> {
+    let mut product =
+        crate::product_graph::ProductGraph::from_file(file, graph).map_err(|e| e.to_string())?;
+    let out = match solver {
+        Solver::Rgd(p) => crate::rgd::riemannian_gradient_descent(&mut product, p)
+            .map(|r| (r.report, (r.product_initial_cost, r.product_final_cost)))
+            .map_err(|e| e.to_string())?,
+        Solver::Epgo(p) => crate::epgo::epgo(&mut product, p)
+            .map(|r| (r.report, (r.product_initial_cost, r.product_final_cost)))
+            .map_err(|e| e.to_string())?,
+        Solver::Lm(_) | Solver::Gn(_) => return Err("not a product-manifold solver".to_owned()),
+    };
+    product.write_values(&mut graph.values);
+    Ok(out)
 }

@@ -50,6 +50,21 @@ pub enum TerminationReason {
         /// The cost before it.
         threshold: f64,
     },
+    /// The gradient norm fell below `threshold` (converged; gradient methods, seed 002).
+    GradientNorm {
+        /// `‖grad f‖`.
+        measured: f64,
+        /// The tolerance.
+        threshold: f64,
+    },
+    /// The Armijo line search found no decrease down to a step of `measured` (not converged;
+    /// usually the cost is at its rounding floor with the gradient just above the tolerance).
+    LineSearchFailed {
+        /// The last step length tried.
+        measured: f64,
+        /// The gradient norm there.
+        threshold: f64,
+    },
 }
 
 impl TerminationReason {
@@ -61,6 +76,7 @@ impl TerminationReason {
             TerminationReason::RelativeCostDecrease { .. }
                 | TerminationReason::AbsoluteCost { .. }
                 | TerminationReason::StepNorm { .. }
+                | TerminationReason::GradientNorm { .. }
         )
     }
 }

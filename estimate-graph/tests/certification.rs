@@ -1,0 +1,132 @@
+//! SE-Sync certificates (Rosen et al. 2019): low-noise and noiseless solutions are certified,
+//! a solution with a flipped rotation is not; with `--features sdp` the clarabel relaxation's
+//! value is a lower bound equal to the optimum on the low-noise graph.
+#![allow(clippy::unwrap_used)]
+
+use estimate_graph::certification::{CertifyParams, SeSyncProblem, certify};
+use estimate_graph::product_graph::{ProductGraph, Weighting};
+use estimate_graph::rgd::{RgdParams, riemannian_gradient_descent};
+use estimate_graph::sim::{SimParams, simulate};
+use estimate_graph::{FactorGraph, Initialization, LmParams, levenberg_marquardt};
+use estimate_manifold::{LieGroup, SO3};
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+
+fn solved(kappa: f64, sigma_t: f64, poses: usize, seed: u64) -> ProductGraph {
+    solved_with(kappa, sigma_t, poses, seed, None)
+}
+
+/// `information`: replace every edge's information by `diag(information)`.
+fn solved_with(
+    kappa: f64,
+    sigma_t: f64,
+    poses: usize,
+    seed: u64,
+    information: Option<[f64; 6]>,
+) -> ProductGraph {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut s = simulate(
+        &SimParams {
+            poses,
+            kappa,
+            sigma_t,
+            ..SimParams::default()
+        },
+        &mut rng,
+    );
+    if let Some(d) = information {
+        for e in &mut s.file.edges {
+            e.information = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&d));
+        }
+    }
+    let mut fg = FactorGraph::from_file(&s.file, Initialization::Vertices).unwrap();
+    levenberg_marquardt(&mut fg, &LmParams::default()).unwrap();
+    ProductGraph::from_file(&s.file, &fg).unwrap()
+}
+
+#[test]
+fn low_noise_lm_solution_is_certified() {
+    let g = solved(2000.0, 0.02, 15, 5);
+    let c = certify(&g, &CertifyParams::default()).unwrap();
+    assert!(c.certified, "{c:?}");
+    assert!(c.lambda_min >= -1e-6, "{c:?}");
+    assert!(c.relative_gap < 1e-3, "{c:?}");
+    assert!(c.lower_bound <= c.cost + 1e-9);
+}
+
+#[test]
+fn noiseless_solution_is_certified_with_zero_gap() {
+    // noise-free measurements, moderate anisotropic weights
+    let g = solved_with(1e12, 1e-9, 12, 6, Some([10.0, 20.0, 30.0, 5.0, 6.0, 7.0]));
+    for w in [Weighting::Unweighted, Weighting::Information] {
+        let c = certify(
+            &g,
+            &CertifyParams {
+                weighting: w,
+                ..CertifyParams::default()
+            },
+        )
+        .unwrap();
+        assert!(c.certified, "{c:?}");
+        assert!(c.lambda_min >= -1e-6, "{c:?}");
+        assert!(c.gap.abs() < 1e-6, "{c:?}");
+    }
+}
+
+#[test]
+fn rgd_solution_is_certified_in_the_unweighted_problem() {
+    let mut g = solved(1000.0, 0.05, 15, 7);
+    riemannian_gradient_descent(
+        &mut g,
+        &RgdParams {
+            weighting: Weighting::Unweighted,
+            ..RgdParams::default()
+        },
+    )
+    .unwrap();
+    let c = certify(
+        &g,
+        &CertifyParams {
+            weighting: Weighting::Unweighted,
+            ..CertifyParams::default()
+        },
+    )
+    .unwrap();
+    assert!(c.certified, "{c:?}");
+}
+
+#[test]
+fn flipped_rotation_is_not_certified() {
+    let mut g = solved(2000.0, 0.02, 15, 5);
+    g.rotations[7] = g.rotations[7].compose(&SO3::exp(&Vector3::new(0.0, 3.0, 0.0)));
+    let c = certify(&g, &CertifyParams::default()).unwrap();
+    assert!(!c.certified, "{c:?}");
+    assert!(c.relative_gap > 0.1, "{c:?}");
+    assert!(c.lower_bound < c.cost);
+}
+
+#[test]
+fn data_matrix_reproduces_the_marginalised_cost() {
+    // tr(Q RᵀR) = min_t F(R, t) ≤ F(R, t) for the returned translations, = at the optimum t
+    let g = solved(500.0, 0.05, 10, 8);
+    let p = SeSyncProblem::new(&g, Weighting::Information);
+    let (r, t) = estimate_graph::certification::sesync::rotations_translations(&g);
+    let f = p.cost(&r, &t);
+    let fr = p.rotation_cost(&r);
+    assert!(fr <= f * (1.0 + 1e-9) + 1e-12, "{fr} {f}");
+    assert!(fr > 0.5 * f, "{fr} {f}");
+}
+
+#[cfg(feature = "sdp")]
+#[test]
+fn sdp_relaxation_bounds_the_optimum() {
+    use estimate_graph::certification::sdp::solve_relaxation;
+    let g = solved(2000.0, 0.02, 8, 9);
+    let p = SeSyncProblem::new(&g, Weighting::Information);
+    let c = certify(&g, &CertifyParams::default()).unwrap();
+    let sdp = solve_relaxation(&p).unwrap();
+    let scale = c.cost.abs().max(1.0);
+    assert!(sdp.value <= c.cost + 1e-6 * scale, "{sdp:?} {c:?}");
+    assert!((sdp.value - c.refined_cost).abs() < 1e-4 * scale, "{sdp:?} {c:?}");
+}
