@@ -96,6 +96,15 @@ impl Problem {
     /// [`OptimizeError::Factor`] when a factor reads a variable missing from the values,
     /// [`OptimizeError::Unconstrained`] when some component is not anchored.
     pub fn new(graph: &FactorGraph) -> Result<Self, OptimizeError> {
+        Self::with_fixed(graph, &graph.fixed)
+    }
+
+    /// As [`new`](Self::new), with `fixed` in place of `graph.fixed` (used by the marginals to
+    /// fix a gauge the graph leaves free).
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn with_fixed(graph: &FactorGraph, fixed: &BTreeSet<Key>) -> Result<Self, OptimizeError> {
         let mut used = BTreeSet::new();
         for f in &graph.factors {
             for &k in f.keys() {
@@ -107,7 +116,7 @@ impl Problem {
             graph
                 .values
                 .iter()
-                .filter(|(k, _)| !graph.fixed.contains(k) && used.contains(k))
+                .filter(|(k, _)| !fixed.contains(k) && used.contains(k))
                 .map(|(k, v)| (k, v.dim())),
         );
         let factor_vars: Vec<Vec<Option<usize>>> = graph
@@ -115,7 +124,7 @@ impl Problem {
             .iter()
             .map(|f| f.keys().iter().map(|&k| layout.index_of(k)).collect())
             .collect();
-        check_anchored(graph, &layout, &factor_vars)?;
+        check_anchored(graph, fixed, &layout, &factor_vars)?;
         let normal = NormalEquations::new(&layout, &factor_vars);
         let mut solver = SparseCholesky::new();
         solver
@@ -231,6 +240,38 @@ impl Problem {
         0.5 * s
     }
 
+    /// Factorises the undamped `H` of the last [`linearize`](Self::linearize) (for covariances:
+    /// [`crate::marginals`]), reusing the symbolic analysis.
+    ///
+    /// # Errors
+    /// [`OptimizeError::RankDeficient`] naming the variable whose pivot failed.
+    pub fn factorize_hessian(&mut self) -> Result<(), OptimizeError> {
+        match self.solver.factorize(self.normal.values()) {
+            Ok(()) => Ok(()),
+            Err(LinearSolverError::NotPositiveDefinite { column }) => {
+                Err(self.rank_deficient(column))
+            }
+            Err(e) => Err(OptimizeError::Linear(e)),
+        }
+    }
+
+    /// Solves `H x = rhs` in place with the factor of the last successful
+    /// [`factorize_hessian`](Self::factorize_hessian) or [`solve`](Self::solve).
+    ///
+    /// # Errors
+    /// [`OptimizeError::Linear`] when nothing is factorised or `rhs` has the wrong length.
+    pub fn solve_factored(&mut self, rhs: &mut [f64]) -> Result<(), OptimizeError> {
+        self.solver
+            .solve_in_place(rhs)
+            .map_err(OptimizeError::Linear)
+    }
+
+    /// The gradient `g = Aᵀb` of the last [`linearize`](Self::linearize).
+    #[must_use]
+    pub fn gradient(&self) -> &[f64] {
+        self.normal.gradient()
+    }
+
     /// `values ← values ⊕ step` for the free variables.
     ///
     /// # Errors
@@ -281,6 +322,7 @@ impl Problem {
 /// pose); otherwise the cost has a gauge freedom and `H` is singular.
 fn check_anchored(
     graph: &FactorGraph,
+    fixed: &BTreeSet<Key>,
     layout: &VariableLayout,
     factor_vars: &[Vec<Option<usize>>],
 ) -> Result<(), OptimizeError> {
@@ -299,7 +341,7 @@ fn check_anchored(
         let touches_fixed = graph.factors[f]
             .keys()
             .iter()
-            .any(|k| graph.fixed.contains(k));
+            .any(|k| fixed.contains(k));
         if free.len() == 1 || (touches_fixed && !free.is_empty()) {
             anchored_var[free[0]] = true;
         }
