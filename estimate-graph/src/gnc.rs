@@ -109,7 +109,11 @@ impl GncParams {
             }
         }
         if self.cost_tolerance.is_nan() || self.cost_tolerance < 0.0 {
-            return bad("cost_tolerance", self.cost_tolerance, "a non-negative number");
+            return bad(
+                "cost_tolerance",
+                self.cost_tolerance,
+                "a non-negative number",
+            );
         }
         if self.weight_tolerance.is_nan() || self.weight_tolerance < 0.0 {
             return bad(
@@ -201,7 +205,14 @@ pub fn gnc(graph: &mut FactorGraph, params: &GncParams) -> Result<GncReport, Opt
         values: core::mem::take(&mut graph.values),
         fixed: graph.fixed.clone(),
     };
-    let result = run(&mut work, &shared, &weights, &thresholds, &candidate, params);
+    let result = run(
+        &mut work,
+        &shared,
+        &weights,
+        &thresholds,
+        &candidate,
+        params,
+    );
     graph.values = core::mem::take(&mut work.values);
     drop(work);
     graph.factors = shared

@@ -19,25 +19,31 @@
 
 pub mod certification;
 pub mod epgo;
+pub mod gnc;
 pub mod graph;
 pub mod init;
 pub mod io;
 pub mod linear;
+pub mod marginals;
 pub mod optimizer;
 mod pose_between;
 pub mod product_graph;
 pub mod rgd;
+pub mod robust;
 mod run;
 pub mod sim;
 
+pub use certification::{Certificate, CertifyParams, certify};
+pub use epgo::{EpgoParams, EpgoReport, epgo};
+pub use gnc::{GncLoss, GncParams, GncReport, gnc};
 pub use graph::{FactorGraph, GraphBuildError, Initialization, pose_key};
+pub use marginals::{Gauge, Marginals, MarginalsError};
 pub use optimizer::{
     Damping, GnParams, LmParams, OptimizeError, OptimizeReport, Problem, StepInfo,
     TerminationReason, gauss_newton, levenberg_marquardt,
 };
-pub use certification::{Certificate, CertifyParams, certify};
-pub use epgo::{EpgoParams, EpgoReport, epgo};
+pub use pose_between::{BetweenSE2, BetweenSE3, PoseBetween};
 pub use product_graph::{ProductGraph, Weighting};
 pub use rgd::{RgdParams, RgdReport, riemannian_gradient_descent};
-pub use pose_between::{BetweenSE2, BetweenSE3, PoseBetween};
+pub use robust::{RobustScope, Robustified, attach_robust};
 pub use run::{FileOptimization, OptimizeFileError, OptimizeOptions, Solver, optimize_file};

@@ -199,7 +199,10 @@ impl Marginals {
         let j = self.keys.iter().position(|&k| k == b)?;
         Some(
             self.joint
-                .view((self.offsets[i], self.offsets[j]), (self.dims[i], self.dims[j]))
+                .view(
+                    (self.offsets[i], self.offsets[j]),
+                    (self.dims[i], self.dims[j]),
+                )
                 .into_owned(),
         )
     }

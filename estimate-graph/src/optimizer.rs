@@ -338,10 +338,7 @@ fn check_anchored(
     let mut anchored_var = vec![false; n];
     for (f, vars) in factor_vars.iter().enumerate() {
         let free: Vec<usize> = vars.iter().flatten().copied().collect();
-        let touches_fixed = graph.factors[f]
-            .keys()
-            .iter()
-            .any(|k| fixed.contains(k));
+        let touches_fixed = graph.factors[f].keys().iter().any(|k| fixed.contains(k));
         if free.len() == 1 || (touches_fixed && !free.is_empty()) {
             anchored_var[free[0]] = true;
         }

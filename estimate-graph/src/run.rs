@@ -39,6 +39,11 @@ pub struct OptimizeOptions {
     pub solver: Solver,
     /// How to initialise the poses.
     pub init: Initialization,
+    /// A robust kernel for the edges (`--robust huber:1.345`); `None` for plain least squares.
+    /// With a kernel the reported costs are the robust cost `Σ ½ ρ(‖R r‖²)`.
+    pub robust: Option<estimate_core::RobustConfig>,
+    /// Which edges get the kernel: all, or only loop closures (edges between non-consecutive ids).
+    pub robust_scope: crate::robust::RobustScope,
 }
 
 /// The result of [`optimize_file`].
@@ -82,6 +87,14 @@ pub enum OptimizeFileError {
         /// What went wrong.
         reason: String,
     },
+    /// The robust kernel's parameter is invalid.
+    #[error("{file}: {source}")]
+    Robust {
+        /// The file.
+        file: String,
+        /// The error.
+        source: estimate_core::RobustError,
+    },
     /// The optimiser rejected the problem.
     #[error("{file}: {source}")]
     Optimize {
@@ -109,15 +122,25 @@ pub fn optimize_file(
             file: name.clone(),
             source,
         })?;
+    if let Some(robust) = &options.robust {
+        crate::robust::attach_robust(&mut graph, robust, options.robust_scope).map_err(
+            |source| OptimizeFileError::Robust {
+                file: name.clone(),
+                source,
+            },
+        )?;
+    }
     let mut product_cost = None;
     let report = match &options.solver {
         Solver::Lm(p) => levenberg_marquardt(&mut graph, p),
         Solver::Gn(p) => gauss_newton(&mut graph, p),
         Solver::Rgd(_) | Solver::Epgo(_) => {
-            let (report, costs) = product_solve(&file, &mut graph, &options.solver)
-                .map_err(|reason| OptimizeFileError::ProductSolver {
-                    file: name.clone(),
-                    reason,
+            let (report, costs) =
+                product_solve(&file, &mut graph, &options.solver).map_err(|reason| {
+                    OptimizeFileError::ProductSolver {
+                        file: name.clone(),
+                        reason,
+                    }
                 })?;
             product_cost = Some(costs);
             Ok(report)

@@ -33,7 +33,14 @@ fn chordal_is_exact_on_noiseless_se2_graphs() {
     let pairs = noiseless_edges(truth.len(), 60, &mut rng);
     let edges = pairs
         .iter()
-        .map(|&(i, j)| edge(i as u64, j as u64, file_se2(&truth[i].between(&truth[j])), &[0.1, 0.2, 0.05]))
+        .map(|&(i, j)| {
+            edge(
+                i as u64,
+                j as u64,
+                file_se2(&truth[i].between(&truth[j])),
+                &[0.1, 0.2, 0.05],
+            )
+        })
         .collect();
     let f = file(Vec::new(), edges);
     let values = init::chordal(&f, 0).unwrap();
@@ -151,11 +158,17 @@ fn scan_noisy_rotation_cases() {
                 let (f, _) = grid_se2(side, (0.05, sr), (0.05, sr), seed);
                 let (odo, _) = lm_cost(&f, Initialization::Odometry);
                 let (cho, _) = lm_cost(&f, Initialization::Chordal);
-                eprintln!("se2 side {side} sr {sr} seed {seed}: odo {odo:.4} chordal {cho:.4} ratio {:.3}", odo / cho);
+                eprintln!(
+                    "se2 side {side} sr {sr} seed {seed}: odo {odo:.4} chordal {cho:.4} ratio {:.3}",
+                    odo / cho
+                );
                 let (f, _) = grid_se3(side, (0.05, sr), (0.05, sr), seed);
                 let (odo, _) = lm_cost(&f, Initialization::Odometry);
                 let (cho, _) = lm_cost(&f, Initialization::Chordal);
-                eprintln!("se3 side {side} sr {sr} seed {seed}: odo {odo:.4} chordal {cho:.4} ratio {:.3}", odo / cho);
+                eprintln!(
+                    "se3 side {side} sr {sr} seed {seed}: odo {odo:.4} chordal {cho:.4} ratio {:.3}",
+                    odo / cho
+                );
             }
         }
     }

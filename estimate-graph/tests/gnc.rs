@@ -9,8 +9,8 @@ use std::collections::BTreeSet;
 
 use estimate_graph::io::{FilePose, PoseGraphFile};
 use estimate_graph::{
-    FactorGraph, GncLoss, GncParams, Initialization, LmParams, RobustScope, attach_robust, gnc,
-    io, levenberg_marquardt, pose_key,
+    FactorGraph, GncLoss, GncParams, Initialization, LmParams, RobustScope, attach_robust, gnc, io,
+    levenberg_marquardt, pose_key,
 };
 use estimate_manifold::SE2;
 use rand::Rng;
@@ -19,7 +19,11 @@ use synthetic::*;
 /// Replaces `fraction` of the loop closures (non-consecutive edges) by random relative poses
 /// between random non-consecutive pairs; returns the corrupted file, the outlier-free file (the
 /// replaced edges dropped) and the indices of the outlier edges in the corrupted file.
-fn corrupt(f: &PoseGraphFile, fraction: f64, seed: u64) -> (PoseGraphFile, PoseGraphFile, BTreeSet<usize>) {
+fn corrupt(
+    f: &PoseGraphFile,
+    fraction: f64,
+    seed: u64,
+) -> (PoseGraphFile, PoseGraphFile, BTreeSet<usize>) {
     let mut rng = rng(seed);
     let n = f.pose_ids().len() as u64;
     let closures: Vec<usize> = f
@@ -95,7 +99,12 @@ fn check(
     let plain = solve(&bad);
     let plain_ate = ate(&plain, &reference);
     let mut huber = FactorGraph::from_file(&bad, Initialization::Auto).unwrap();
-    attach_robust(&mut huber, &"huber:1.345".parse().unwrap(), RobustScope::LoopClosures).unwrap();
+    attach_robust(
+        &mut huber,
+        &"huber:1.345".parse().unwrap(),
+        RobustScope::LoopClosures,
+    )
+    .unwrap();
     levenberg_marquardt(&mut huber, &LmParams::default()).unwrap();
     let huber_ate = ate(&huber, &reference);
     for &loss in losses {
@@ -122,11 +131,17 @@ fn check(
             report.seconds,
             report.converged,
         );
-        assert!(plain_ate > 100.0 * max_ate, "plain LM is not off: {plain_ate}");
+        assert!(
+            plain_ate > 100.0 * max_ate,
+            "plain LM is not off: {plain_ate}"
+        );
         if loss == GncLoss::TruncatedLeastSquares {
             assert!(report.converged);
             assert!(gnc_ate < max_ate, "GNC ATE {gnc_ate}");
-            assert!(recall == 1.0 && precision > 0.95, "precision {precision}, recall {recall}");
+            assert!(
+                recall == 1.0 && precision > 0.95,
+                "precision {precision}, recall {recall}"
+            );
         }
         // the graph's factors are handed back unweighted
         assert_eq!(g.factors.len(), bad.edges.len());
@@ -146,14 +161,25 @@ fn gnc_recovers_the_outlier_free_solution_on_a_synthetic_grid() {
 }
 
 fn intel() -> PoseGraphFile {
-    io::read(format!("{}/../data/g2o/intel.g2o", env!("CARGO_MANIFEST_DIR"))).unwrap()
+    io::read(format!(
+        "{}/../data/g2o/intel.g2o",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
 }
 
 #[test]
 fn gnc_recovers_the_outlier_free_solution_on_intel() {
     // 10 % of intel's loop closures replaced; TLS with the default χ² 0.99 threshold (~8 s in
     // the test profile)
-    check("intel", &intel(), 0.1, None, &[GncLoss::TruncatedLeastSquares], 1e-3);
+    check(
+        "intel",
+        &intel(),
+        0.1,
+        None,
+        &[GncLoss::TruncatedLeastSquares],
+        1e-3,
+    );
 }
 
 #[test]

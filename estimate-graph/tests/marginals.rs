@@ -72,7 +72,11 @@ fn ring(n: usize, noise: f64, seed: u64) -> (FactorGraph, Vec<SE2>) {
     let truth: Vec<SE2> = (0..n)
         .map(|k| {
             let a = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
-            SE2::new(3.0 * a.cos(), 3.0 * a.sin(), a + std::f64::consts::FRAC_PI_2)
+            SE2::new(
+                3.0 * a.cos(),
+                3.0 * a.sin(),
+                a + std::f64::consts::FRAC_PI_2,
+            )
         })
         .collect();
     let x0 = truth[0].inverse();
@@ -87,7 +91,10 @@ fn ring(n: usize, noise: f64, seed: u64) -> (FactorGraph, Vec<SE2>) {
         edges.push(edge(k as u64, j as u64, file_se2(&z), &sig));
     }
     let f = file(Vec::new(), edges);
-    (FactorGraph::from_file(&f, Initialization::Odometry).unwrap(), truth)
+    (
+        FactorGraph::from_file(&f, Initialization::Odometry).unwrap(),
+        truth,
+    )
 }
 
 #[test]
@@ -194,13 +201,7 @@ fn a_pose_held_only_by_a_rotation_edge_is_named() {
             assert_eq!(variable, pose_key(99));
             assert_eq!(factors.len(), 1);
             assert_eq!(factors[0].1, "heading_only");
-            eprintln!(
-                "{}",
-                OptimizeError::RankDeficient {
-                    variable,
-                    factors
-                }
-            );
+            eprintln!("{}", OptimizeError::RankDeficient { variable, factors });
         }
         other => panic!("expected RankDeficient, got {other:?}"),
     }
@@ -263,7 +264,10 @@ fn robust_kernels_from_options_change_only_the_selected_edges() {
     );
     assert!(graph.factors[7].robust().is_some());
     assert!(graph.factors[0].robust().is_none());
-    assert_eq!(attach_robust(&mut graph, &cfg, RobustScope::All).unwrap(), 8);
+    assert_eq!(
+        attach_robust(&mut graph, &cfg, RobustScope::All).unwrap(),
+        8
+    );
     let r = levenberg_marquardt(&mut graph, &LmParams::default()).unwrap();
     assert!(r.converged);
     let _unused = BetweenSE2::new;

@@ -35,7 +35,9 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector2, Vector3};
 use crate::graph::{GraphBuildError, pose_key, se3_of};
 use crate::init::odometry;
 use crate::io::{FilePose, PoseGraphFile};
-use crate::linear::{LinearSolver, LinearSolverError, NormalEquations, SparseCholesky, VariableLayout};
+use crate::linear::{
+    LinearSolver, LinearSolverError, NormalEquations, SparseCholesky, VariableLayout,
+};
 
 /// One edge in the form the relaxation needs.
 struct Edge {

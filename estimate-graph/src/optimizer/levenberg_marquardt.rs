@@ -42,6 +42,19 @@ pub fn levenberg_marquardt(
         };
     } else {
         for iteration in 1..=params.max_iterations {
+            if params.gradient_tolerance > 0.0 {
+                let g = problem
+                    .gradient()
+                    .iter()
+                    .fold(0.0_f64, |m, v| m.max(v.abs()));
+                if g < params.gradient_tolerance {
+                    termination = TerminationReason::GradientNorm {
+                        measured: g,
+                        threshold: params.gradient_tolerance,
+                    };
+                    break;
+                }
+            }
             let solved = match problem.solve(lambda, params.damping) {
                 Ok(_) => true,
                 Err(OptimizeError::RankDeficient { .. }) if lambda > 0.0 => false,

@@ -47,6 +47,9 @@ pub struct LmParams {
     pub absolute_cost_tolerance: f64,
     /// Stop when the step's Euclidean norm is below this.
     pub step_tolerance: f64,
+    /// Stop (converged) when the gradient's largest component `‖g‖∞ = ‖Aᵀb‖∞` at the current
+    /// values is below this; `0` (the default) disables the test.
+    pub gradient_tolerance: f64,
     /// The initial damping `λ₀`.
     pub initial_lambda: f64,
     /// Give up (not converged) when `λ` exceeds this.
@@ -68,6 +71,7 @@ impl Default for LmParams {
             relative_cost_tolerance: 1e-9,
             absolute_cost_tolerance: 1e-12,
             step_tolerance: 1e-10,
+            gradient_tolerance: 0.0,
             initial_lambda: 1e-5,
             max_lambda: 1e10,
             min_lambda: 1e-12,
@@ -122,6 +126,12 @@ impl LmParams {
             "step_tolerance",
             self.step_tolerance,
             self.step_tolerance >= 0.0,
+            "a non-negative number",
+        )?;
+        check(
+            "gradient_tolerance",
+            self.gradient_tolerance,
+            self.gradient_tolerance >= 0.0,
             "a non-negative number",
         )?;
         check(

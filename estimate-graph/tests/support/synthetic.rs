@@ -113,23 +113,43 @@ pub fn grid_closures(side: usize) -> Vec<(usize, usize)> {
 }
 
 /// The SE(2) grid graph: odometry with (σt, σr) = `odo`, closures with `closure`.
-pub fn grid_se2(side: usize, odo: (f64, f64), closure: (f64, f64), seed: u64) -> (PoseGraphFile, Vec<SE2>) {
+pub fn grid_se2(
+    side: usize,
+    odo: (f64, f64),
+    closure: (f64, f64),
+    seed: u64,
+) -> (PoseGraphFile, Vec<SE2>) {
     let truth = grid_truth_se2(side);
     let mut rng = rng(seed);
     let mut edges = Vec::new();
     for k in 1..truth.len() {
         let z = measure_se2(&truth[k - 1], &truth[k], odo.0, odo.1, &mut rng);
-        edges.push(edge(k as u64 - 1, k as u64, file_se2(&z), &[odo.0, odo.0, odo.1]));
+        edges.push(edge(
+            k as u64 - 1,
+            k as u64,
+            file_se2(&z),
+            &[odo.0, odo.0, odo.1],
+        ));
     }
     for (i, j) in grid_closures(side) {
         let z = measure_se2(&truth[i], &truth[j], closure.0, closure.1, &mut rng);
-        edges.push(edge(i as u64, j as u64, file_se2(&z), &[closure.0, closure.0, closure.1]));
+        edges.push(edge(
+            i as u64,
+            j as u64,
+            file_se2(&z),
+            &[closure.0, closure.0, closure.1],
+        ));
     }
     (file(Vec::new(), edges), truth)
 }
 
 /// The grid lifted to SE(3) with a tilt about x per row (so it is not planar), same edges.
-pub fn grid_se3(side: usize, odo: (f64, f64), closure: (f64, f64), seed: u64) -> (PoseGraphFile, Vec<SE3>) {
+pub fn grid_se3(
+    side: usize,
+    odo: (f64, f64),
+    closure: (f64, f64),
+    seed: u64,
+) -> (PoseGraphFile, Vec<SE3>) {
     let planar = grid_truth_se2(side);
     let truth: Vec<SE3> = planar
         .iter()
@@ -150,7 +170,12 @@ pub fn grid_se3(side: usize, odo: (f64, f64), closure: (f64, f64), seed: u64) ->
     }
     for (i, j) in grid_closures(side) {
         let z = measure_se3(&truth[i], &truth[j], closure.0, closure.1, &mut rng);
-        edges.push(edge(i as u64, j as u64, file_se3(&z), &s(closure.0, closure.1)));
+        edges.push(edge(
+            i as u64,
+            j as u64,
+            file_se3(&z),
+            &s(closure.0, closure.1),
+        ));
     }
     (file(Vec::new(), edges), truth)
 }
