@@ -237,8 +237,8 @@ fn monte_carlo_covariance_matches_the_marginals() {
         }
     }
     let mut worst: f64 = 0.0;
-    for k in 1..n {
-        let empirical = sums[k] / samples as f64;
+    for (k, sum) in sums.iter().enumerate().skip(1) {
+        let empirical = sum / samples as f64;
         let claimed = marginals.covariance(pose_key(k as u64)).unwrap();
         let claimed = Matrix3::from_fn(|a, b| claimed[(a, b)]);
         let rel = (empirical - claimed).norm() / claimed.norm();
