@@ -16,8 +16,8 @@
 //! | TLS | see paper | `1` if `uₖ ≤ μ/(μ+1)`, `0` if `uₖ ≥ (μ+1)/μ`, else `√(μ(μ+1)/uₖ) − μ` | `1 / (2 max uₖ − 1)` | `μ ← κ μ` | binary weights |
 //!
 //! with `κ = 1.4` (the paper's and GTSAM's `GncOptimizer` defaults). The weight formulas are the
-//! paper's closed-form solutions of the outlier-process weight subproblem (its Propositions for
-//! GM and TLS), written here on the normalised residual `uₖ`; the initial `μ` and the stopping
+//! paper's closed-form solutions of the weight subproblem for GM and TLS, written here on the
+//! normalised residual `uₖ`; the initial `μ` and the stopping
 //! rules follow GTSAM's `GncOptimizer`, which implements the paper. Factors outside
 //! [`GncParams::scope`] (by default the odometry edges) are known inliers with `wₖ = 1`.
 

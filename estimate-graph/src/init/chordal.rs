@@ -4,7 +4,7 @@
 //! This is the two-stage method of Martinec & Pajdla 2007 ("Robust rotation and translation
 //! estimation in multiview reconstruction", CVPR) as surveyed and evaluated for SLAM by Carlone,
 //! Tron, Daniilidis & Dellaert 2015 ("Initialization techniques for 3D SLAM: a survey on rotation
-//! estimation and its use in pose graph optimization", ICRA), Sec. IV-A ("chordal relaxation"):
+//! estimation and its use in pose graph optimization", ICRA; the "chordal relaxation"):
 //!
 //! 1. **Rotation relaxation.** Drop the constraint `Rᵢ ∈ SO(n)` and solve the linear least
 //!    squares problem `min Σ wᵢⱼ ‖Rⱼ − Rᵢ Zᵢⱼ‖²_F` over unconstrained `n × n` matrices, with the
@@ -14,7 +14,8 @@
 //!    block-sparse normal matrix once (`n × n` blocks), factorise it once with the crate's sparse
 //!    Cholesky, and solve for the `n` right-hand sides.
 //! 2. **Projection.** Each `R̂ᵢ` is replaced by the nearest rotation in the Frobenius norm,
-//!    `U diag(1, …, det(UVᵀ)) Vᵀ` from the SVD `R̂ᵢ = U S Vᵀ` (Carlone et al. 2015, eq. (19)).
+//!    `U diag(1, …, det(UVᵀ)) Vᵀ` from the SVD `R̂ᵢ = U S Vᵀ` (the orthogonal Procrustes
+//!    projection used by Carlone et al. 2015).
 //! 3. **Translations.** With the rotations fixed, `tⱼ − tᵢ = Rᵢ tᵢⱼ` is linear in the
 //!    translations; we solve it by least squares whitened with the edge's translation
 //!    information expressed in the measurement frame, `Sₜ Zᵀ (Rᵢᵀ(tⱼ − tᵢ) − tᵢⱼ)` (the
@@ -272,8 +273,8 @@ fn add_to(dst: &mut [f64], offset: usize, src: &DVector<f64>) {
 }
 
 /// The rotation nearest to `m` in the Frobenius norm: `U diag(1, …, 1, det(UVᵀ)) Vᵀ` from the
-/// SVD `m = U S Vᵀ` (Carlone et al. 2015, eq. (19); the classical orthogonal Procrustes
-/// solution with the determinant fixed to +1). A rank-deficient `m` still gives a rotation.
+/// SVD `m = U S Vᵀ` (the classical orthogonal Procrustes solution with the determinant fixed
+/// to +1, flipping the direction of the smallest singular value). A rank-deficient `m` still gives a rotation.
 #[must_use]
 pub fn project_to_rotation(m: &DMatrix<f64>) -> DMatrix<f64> {
     let n = m.nrows();
