@@ -34,7 +34,9 @@ fn main() {
         "{trials} trials x {poses} poses per κ, σ_t = {} m, weighting of rgd/epgo: {weighting:?}\n",
         SimParams::default().sigma_t
     );
-    println!("| κ | solver | rot err (deg) | pos err (m) | product cost f | SE3-Log cost | converged |");
+    println!(
+        "| κ | solver | rot err (deg) | pos err (m) | product cost f | SE3-Log cost | converged |"
+    );
     println!("|---|---|---|---|---|---|---|");
     for &kappa in &kappas {
         let params = SimParams {

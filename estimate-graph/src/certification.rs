@@ -33,9 +33,9 @@
 //! `λ_min` is computed densely (nalgebra's symmetric eigen-decomposition, `O((dn)³)`), fine up
 //! to a few hundred poses; larger graphs are refused ([`CertifyError::TooLarge`]).
 
-pub mod sesync;
 #[cfg(feature = "sdp")]
 pub mod sdp;
+pub mod sesync;
 
 use nalgebra::{DMatrix, Rotation2, Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -101,7 +101,9 @@ pub struct Certificate {
 #[non_exhaustive]
 pub enum CertifyError {
     /// The dense eigen-decomposition would be too large.
-    #[error("dn = {dimension} exceeds max_dimension = {max}; dense certification is for small graphs")]
+    #[error(
+        "dn = {dimension} exceeds max_dimension = {max}; dense certification is for small graphs"
+    )]
     TooLarge {
         /// `d · n`.
         dimension: usize,
@@ -137,7 +139,11 @@ fn angle_between(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
 }
 
 /// Riemannian gradient descent on `tr(Q RᵀR)` over `SO(d)ⁿ` from `rotations`.
-fn refine(problem: &SeSyncProblem, rotations: &[DMatrix<f64>], iterations: usize) -> Vec<DMatrix<f64>> {
+fn refine(
+    problem: &SeSyncProblem,
+    rotations: &[DMatrix<f64>],
+    iterations: usize,
+) -> Vec<DMatrix<f64>> {
     let d = problem.d;
     let k = if d == 2 { 1 } else { 3 };
     let scale = problem.q.diagonal().amax().max(1.0);
@@ -192,7 +198,7 @@ pub fn certificate_lambda_min(problem: &SeSyncProblem, rotations: &[DMatrix<f64>
     let mut s = problem.q.clone();
     for i in 0..problem.n {
         let b = qyty.view((d * i, d * i), (d, d));
-        let sym = (&b + b.transpose()) * 0.5;
+        let sym = (b + b.transpose()) * 0.5;
         let mut sb = s.view_mut((d * i, d * i), (d, d));
         sb -= sym;
     }
@@ -207,6 +213,23 @@ pub fn certificate_lambda_min(problem: &SeSyncProblem, rotations: &[DMatrix<f64>
 pub fn certify(graph: &ProductGraph, params: &CertifyParams) -> Result<Certificate, CertifyError> {
     let problem = SeSyncProblem::new(graph, params.weighting);
     certify_problem(&problem, graph, params)
+}
+
+/// [`certify`], plus the SDP relaxation solved directly with clarabel (small graphs, `dn` up
+/// to ~100): fills [`Certificate::sdp_value`], the relaxation's optimal value — a lower bound
+/// on the SE-Sync optimum independent of the dual certificate.
+///
+/// # Errors
+/// As [`certify`], and [`CertifyError::Sdp`] when clarabel fails.
+#[cfg(feature = "sdp")]
+pub fn certify_with_sdp(
+    graph: &ProductGraph,
+    params: &CertifyParams,
+) -> Result<Certificate, CertifyError> {
+    let problem = SeSyncProblem::new(graph, params.weighting);
+    let mut c = certify_problem(&problem, graph, params)?;
+    c.sdp_value = Some(sdp::solve_relaxation(&problem)?.value);
+    Ok(c)
 }
 
 /// [`certify`] with a prebuilt [`SeSyncProblem`] of `graph`.

@@ -237,7 +237,8 @@ pub fn epgo(graph: &mut ProductGraph, params: &EpgoParams) -> Result<EpgoReport,
                 // residual b = (U_t r_t, U_R r_R); parameters per pose (t, q_v)
                 let mut ju = SMatrix::<f64, 6, 6>::zeros();
                 let mut jv = SMatrix::<f64, 6, 6>::zeros();
-                ju.fixed_view_mut::<3, 3>(0, 0).copy_from(&(ut * ru_m.transpose()));
+                ju.fixed_view_mut::<3, 3>(0, 0)
+                    .copy_from(&(ut * ru_m.transpose()));
                 ju.fixed_view_mut::<3, 3>(0, 3)
                     .copy_from(&(ut * (-p.cross_matrix()) * mu));
                 ju.fixed_view_mut::<3, 3>(3, 3)

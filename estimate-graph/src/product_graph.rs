@@ -252,7 +252,10 @@ impl ProductGraph {
                     );
                 }
                 PoseKind::Se3 => {
-                    values.insert(key, SE3::from_parts(self.rotations[i], self.translations[i]));
+                    values.insert(
+                        key,
+                        SE3::from_parts(self.rotations[i], self.translations[i]),
+                    );
                 }
             }
         }
@@ -286,7 +289,9 @@ impl ProductGraph {
         let (ru, rv) = (&rotations[edge.from], &rotations[edge.to]);
         let rel = ru.inverse().compose(rv);
         let r_rot = edge.rotation.inverse().compose(&rel).log();
-        let p = ru.inverse().act(&(translations[edge.to] - translations[edge.from]));
+        let p = ru
+            .inverse()
+            .act(&(translations[edge.to] - translations[edge.from]));
         (r_rot, edge.translation - p)
     }
 
@@ -375,7 +380,10 @@ impl ProductGraph {
                 (PoseKind::Se2, Some(info)) => {
                     let planar = |x: &SE3| {
                         let t = x.translation();
-                        SE2::from_parts(SO2::from_angle(x.rotation().log().z), Vector2::new(t.x, t.y))
+                        SE2::from_parts(
+                            SO2::from_angle(x.rotation().log().z),
+                            Vector2::new(t.x, t.y),
+                        )
                     };
                     let z = planar(&SE3::from_parts(e.rotation, e.translation));
                     let r = z
@@ -386,7 +394,10 @@ impl ProductGraph {
                 }
                 _ => {
                     let z = SE3::from_parts(e.rotation, e.translation);
-                    let r: Vector6<f64> = z.inverse().compose(&pose(e.from).between(&pose(e.to))).log();
+                    let r: Vector6<f64> = z
+                        .inverse()
+                        .compose(&pose(e.from).between(&pose(e.to)))
+                        .log();
                     0.5 * (r.transpose() * e.information * r)[0]
                 }
             })

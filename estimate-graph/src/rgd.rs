@@ -63,14 +63,14 @@ impl RgdParams {
         if self.max_iterations == 0 {
             return Err(bad("max_iterations", 0.0, "at least 1"));
         }
-        if !(self.gradient_tolerance >= 0.0) {
+        if self.gradient_tolerance.is_nan() || self.gradient_tolerance < 0.0 {
             return Err(bad(
                 "gradient_tolerance",
                 self.gradient_tolerance,
                 "a non-negative number",
             ));
         }
-        if !(self.relative_cost_tolerance >= 0.0) {
+        if self.relative_cost_tolerance.is_nan() || self.relative_cost_tolerance < 0.0 {
             return Err(bad(
                 "relative_cost_tolerance",
                 self.relative_cost_tolerance,

@@ -37,7 +37,8 @@ fn solved_with(
     );
     if let Some(d) = information {
         for e in &mut s.file.edges {
-            e.information = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&d));
+            e.information =
+                nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&d));
         }
     }
     let mut fg = FactorGraph::from_file(&s.file, Initialization::Vertices).unwrap();
@@ -49,6 +50,7 @@ fn solved_with(
 fn low_noise_lm_solution_is_certified() {
     let g = solved(2000.0, 0.02, 15, 5);
     let c = certify(&g, &CertifyParams::default()).unwrap();
+    eprintln!("low noise (15 poses): {c:?}");
     assert!(c.certified, "{c:?}");
     assert!(c.lambda_min >= -1e-6, "{c:?}");
     assert!(c.relative_gap < 1e-3, "{c:?}");
@@ -101,6 +103,7 @@ fn flipped_rotation_is_not_certified() {
     let mut g = solved(2000.0, 0.02, 15, 5);
     g.rotations[7] = g.rotations[7].compose(&SO3::exp(&Vector3::new(0.0, 3.0, 0.0)));
     let c = certify(&g, &CertifyParams::default()).unwrap();
+    eprintln!("flipped (15 poses): {c:?}");
     assert!(!c.certified, "{c:?}");
     assert!(c.relative_gap > 0.1, "{c:?}");
     assert!(c.lower_bound < c.cost);
@@ -126,7 +129,53 @@ fn sdp_relaxation_bounds_the_optimum() {
     let p = SeSyncProblem::new(&g, Weighting::Information);
     let c = certify(&g, &CertifyParams::default()).unwrap();
     let sdp = solve_relaxation(&p).unwrap();
+    eprintln!("low noise: {c:?}\n  sdp {sdp:?}");
+    let with =
+        estimate_graph::certification::certify_with_sdp(&g, &CertifyParams::default()).unwrap();
+    assert_eq!(with.sdp_value, Some(sdp.value));
+    // the flipped solution: the relaxation's value is still the optimum, far below its cost
+    let mut bad = g.clone();
+    bad.rotations[3] = bad.rotations[3].compose(&SO3::exp(&Vector3::new(3.0, 0.0, 0.0)));
+    let cb =
+        estimate_graph::certification::certify_with_sdp(&bad, &CertifyParams::default()).unwrap();
+    eprintln!("flipped: {cb:?}");
+    assert!(!cb.certified);
+    assert!(cb.sdp_value.unwrap() < 0.5 * cb.cost);
     let scale = c.cost.abs().max(1.0);
     assert!(sdp.value <= c.cost + 1e-6 * scale, "{sdp:?} {c:?}");
-    assert!((sdp.value - c.refined_cost).abs() < 1e-4 * scale, "{sdp:?} {c:?}");
+    assert!(
+        (sdp.value - c.refined_cost).abs() < 1e-4 * scale,
+        "{sdp:?} {c:?}"
+    );
+}
+
+#[test]
+fn lm_solutions_of_the_grid_datasets_are_certified() {
+    for name in ["tinyGrid3D", "smallGrid3D"] {
+        let path = format!("{}/../data/g2o/{name}.g2o", env!("CARGO_MANIFEST_DIR"));
+        let file = estimate_graph::io::read(&path).unwrap();
+        let mut fg = FactorGraph::from_file(&file, Initialization::Auto).unwrap();
+        levenberg_marquardt(&mut fg, &LmParams::default()).unwrap();
+        let g = ProductGraph::from_file(&file, &fg).unwrap();
+        let c = certify(&g, &CertifyParams::default()).unwrap();
+        eprintln!("{name}: {c:?}");
+        assert!(c.certified, "{name}: {c:?}");
+    }
+}
+
+#[test]
+fn lm_stalled_at_high_noise_is_not_certified() {
+    // κ = 2: rotation noise of tens of degrees per edge; LM from odometry stops in a local
+    // minimum whose certificate matrix has a clearly negative eigenvalue.
+    let mut uncertified = 0;
+    for seed in 0..4 {
+        let g = solved(2.0, 0.05, 15, 100 + seed);
+        let c = certify(&g, &CertifyParams::default()).unwrap();
+        eprintln!("κ = 2, seed {seed}: {c:?}");
+        if !c.certified {
+            assert!(c.lambda_min < -1e-3 || c.relative_gap > 1e-3, "{c:?}");
+            uncertified += 1;
+        }
+    }
+    assert!(uncertified >= 2, "{uncertified}");
 }

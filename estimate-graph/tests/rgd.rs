@@ -118,10 +118,7 @@ EDGE_SE2 3 0 -1 -1 -2.2 20 0 0 20 0 40
 #[test]
 fn rgd_converges_on_a_low_noise_simulation() {
     let (mut g, truth) = sim_graph(1e5, 25, 4);
-    let before = pose_errors(
-        &(0..g.len()).map(|i| g.pose(i)).collect::<Vec<_>>(),
-        &truth,
-    );
+    let before = pose_errors(&(0..g.len()).map(|i| g.pose(i)).collect::<Vec<_>>(), &truth);
     let report = riemannian_gradient_descent(
         &mut g,
         &RgdParams {
@@ -131,14 +128,14 @@ fn rgd_converges_on_a_low_noise_simulation() {
         },
     )
     .unwrap();
-    eprintln!("rgd: {} iterations, {:?}", report.report.iterations, report.report.termination);
+    eprintln!(
+        "rgd: {} iterations, {:?}",
+        report.report.iterations, report.report.termination
+    );
     assert!(report.report.converged, "{:?}", report.report.termination);
     assert!(report.gradient_norm <= 1e-6);
     assert!(report.product_final_cost < report.product_initial_cost);
-    let after = pose_errors(
-        &(0..g.len()).map(|i| g.pose(i)).collect::<Vec<_>>(),
-        &truth,
-    );
+    let after = pose_errors(&(0..g.len()).map(|i| g.pose(i)).collect::<Vec<_>>(), &truth);
     assert!(after.1 < before.1, "{after:?} vs {before:?}");
     assert!(after.0 < 0.05 && after.1 < 0.2, "{after:?}");
 }

@@ -7,13 +7,14 @@
 //! off-diagonal entries scaled by `√2` — clarabel's `PSDTriangleConeT` layout — so that
 //! `tr(QZ) = Σ_k Q_kk x_kk + Σ_{k<l} √2 Q_kl x_kl`. Constraints: `x − s = 0` with
 //! `s ∈ PSDTriangle(dn)`, and the `Z_ii = I_d` entries as zero-cone rows.
+//!
+//! clarabel's BLAS/LAPACK symbols are resolved by the system OpenBLAS, which the crate's
+//! `build.rs` links when the feature is on (`ESTIMATE_BLAS_LIB` overrides the library name).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-// link the system OpenBLAS that clarabel's BLAS/LAPACK calls resolve to
-use openblas_src as _;
 
 use super::{CertifyError, SeSyncProblem};
 
