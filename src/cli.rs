@@ -53,15 +53,23 @@ pub enum Command {
         /// The solver.
         #[arg(long, default_value = "lm", value_parser = ["lm", "gn", "rgd", "epgo"])]
         solver: String,
-        /// A robust kernel on every edge, as KIND:PARAM (e.g. huber:1.345).
+        /// A robust kernel on the edges, as KIND:PARAM (huber, cauchy, geman_mcclure, tukey,
+        /// welsch, dcs; e.g. huber:1.345).
         #[arg(long)]
         robust: Option<String>,
+        /// Which edges get the robust kernel.
+        #[arg(long, default_value = "all", value_parser = ["all", "loop_closures"])]
+        robust_scope: String,
         /// Initialisation when the file has no vertices (or to override them).
         #[arg(long, value_parser = ["odometry", "chordal"])]
         init: Option<String>,
         /// Where to write the optimised graph.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Check global optimality with the SE-Sync dual certificate (of the SE-Sync problem
+        /// with isotropic weights projected from the information matrices).
+        #[arg(long)]
+        certify: bool,
         /// Print a JSON report on stdout.
         #[arg(long)]
         json: bool,
@@ -149,14 +157,18 @@ fn dispatch(command: Command) -> Result<(), CliError> {
             graph,
             solver,
             robust,
+            robust_scope,
             init,
             out,
+            certify,
             json,
         } => optimize::run(&optimize::Args {
             graph: &graph,
             solver: &solver,
             robust: robust.as_deref(),
+            robust_scope: &robust_scope,
             init: init.as_deref(),
+            certify,
             out: out.as_deref(),
             json,
         }),

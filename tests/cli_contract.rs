@@ -200,3 +200,60 @@ fn eval_relations_bad_file_exits_2_with_line() {
     assert!(err.contains("bad.relations:2"), "{err}");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn optimize_chordal_and_certify_on_tiny_grid() {
+    let graph = concat!(env!("CARGO_MANIFEST_DIR"), "/data/g2o/tinyGrid3D.g2o");
+    let out = estimate(&[
+        "optimize",
+        graph,
+        "--init",
+        "chordal",
+        "--certify",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = json_stdout(&out);
+    let cost = v["final_cost"].as_f64().unwrap_or(f64::NAN);
+    assert!((cost - 9.313_909_43).abs() < 1e-6 * 9.31, "{cost}");
+    assert_eq!(v["certified"], true, "{v}");
+}
+
+#[test]
+fn optimize_robust_parses_the_kind_and_rejects_bad_ones() {
+    let graph = concat!(env!("CARGO_MANIFEST_DIR"), "/data/g2o/tinyGrid3D.g2o");
+    let out = estimate(&["optimize", graph, "--robust", "huber:1.345", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = estimate(&["optimize", graph, "--robust", "hubber:1"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("huber"), "the message lists the kinds: {err}");
+    let out = estimate(&["optimize", graph, "--solver", "rgd", "--robust", "huber:1"]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn optimize_rgd_and_epgo_report_both_costs() {
+    let graph = concat!(env!("CARGO_MANIFEST_DIR"), "/data/g2o/tinyGrid3D.g2o");
+    for solver in ["rgd", "epgo"] {
+        let out = estimate(&["optimize", graph, "--solver", solver, "--json"]);
+        // Exit 0 (converged) or 1 (not converged, the report still printed): never bad input.
+        assert!(
+            matches!(out.status.code(), Some(0 | 1)),
+            "{solver}: {out:?}"
+        );
+        let v = json_stdout(&out);
+        assert_eq!(v["solver"], solver);
+        let product = v["product_final_cost"].as_f64().unwrap_or(f64::NAN);
+        let initial = v["product_initial_cost"].as_f64().unwrap_or(f64::NAN);
+        assert!(product.is_finite() && product <= initial, "{solver}: {v}");
+    }
+}

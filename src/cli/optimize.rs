@@ -2,7 +2,10 @@
 
 use std::path::Path;
 
-use estimate_graph::{Initialization, OptimizeFileError, OptimizeOptions, Solver, optimize_file};
+use estimate_graph::{
+    CertifyParams, EpgoParams, Initialization, OptimizeFileError, OptimizeOptions, ProductGraph,
+    RgdParams, RobustScope, Solver, certify, optimize_file,
+};
 
 use super::{CliError, EXIT_FAILED};
 
@@ -15,8 +18,12 @@ pub struct Args<'a> {
     pub solver: &'a str,
     /// `KIND:PARAM`, e.g. "huber:1.345".
     pub robust: Option<&'a str>,
+    /// "all" or "loop_closures": which edges get the robust kernel.
+    pub robust_scope: &'a str,
     /// "odometry" or "chordal"; none keeps the file's vertices.
     pub init: Option<&'a str>,
+    /// Check global optimality with the SE-Sync dual certificate.
+    pub certify: bool,
     /// Where to write the optimised graph.
     pub out: Option<&'a Path>,
     /// Print the JSON report on stdout.
@@ -33,27 +40,53 @@ pub fn run(args: &Args<'_>) -> Result<(), CliError> {
     let solver = match args.solver {
         "lm" => Solver::Lm(Default::default()),
         "gn" => Solver::Gn(Default::default()),
+        "rgd" => Solver::Rgd(RgdParams::default()),
+        "epgo" => Solver::Epgo(EpgoParams::default()),
         other => {
             return Err(CliError::bad_input(format!(
-                "--solver {other}: not yet available in this build (available: lm, gn)"
+                "--solver {other}: expected one of lm, gn, rgd, epgo"
             )));
         }
     };
     let init = match args.init {
         None => Initialization::Auto,
         Some("odometry") => Initialization::Odometry,
+        Some("chordal") => Initialization::Chordal,
         Some(other) => {
             return Err(CliError::bad_input(format!(
-                "--init {other}: not yet available in this build (available: odometry)"
+                "--init {other}: expected odometry or chordal"
             )));
         }
     };
-    if let Some(robust) = args.robust {
+    let robust = args
+        .robust
+        .map(|r| {
+            r.parse::<estimate_core::RobustConfig>()
+                .map_err(|e| CliError::bad_input(format!("--robust {r}: {e}")))
+        })
+        .transpose()?;
+    if robust.is_some() && matches!(args.solver, "rgd" | "epgo") {
         return Err(CliError::bad_input(format!(
-            "--robust {robust}: robust kernels on the command line are not yet available in this build"
+            "--robust applies to the lm and gn solvers; --solver {} optimises the unweighted \
+             product-manifold cost of Knuth & Barooah without kernels",
+            args.solver
         )));
     }
-    let options = OptimizeOptions { solver, init };
+    let robust_scope = match args.robust_scope {
+        "all" => RobustScope::All,
+        "loop_closures" => RobustScope::LoopClosures,
+        other => {
+            return Err(CliError::bad_input(format!(
+                "--robust-scope {other}: expected all or loop_closures"
+            )));
+        }
+    };
+    let options = OptimizeOptions {
+        solver,
+        init,
+        robust,
+        robust_scope,
+    };
     let result = optimize_file(args.graph, &options).map_err(|e| match e {
         OptimizeFileError::Optimize { .. } => CliError {
             code: EXIT_FAILED,
@@ -69,7 +102,7 @@ pub fn run(args: &Args<'_>) -> Result<(), CliError> {
             .map_err(|e| CliError::bad_input(e.to_string()))?;
     }
     let report = &result.report;
-    let value = serde_json::json!({
+    let mut value = serde_json::json!({
         "poses": result.poses,
         "edges": result.edges,
         "initial_cost": report.initial_cost,
@@ -80,6 +113,20 @@ pub fn run(args: &Args<'_>) -> Result<(), CliError> {
         "solver": report.solver,
         "termination": report.termination,
     });
+    if let Some((initial, final_cost)) = result.product_cost {
+        value["product_initial_cost"] = serde_json::json!(initial);
+        value["product_final_cost"] = serde_json::json!(final_cost);
+    }
+    if args.certify {
+        let certificate = ProductGraph::from_file(&result.file, &result.graph)
+            .map_err(|e| CliError::bad_input(format!("--certify: {e}")))
+            .and_then(|product| {
+                certify(&product, &CertifyParams::default())
+                    .map_err(|e| CliError::bad_input(format!("--certify: {e}")))
+            })?;
+        value["certified"] = serde_json::json!(certificate.certified);
+        value["certificate"] = serde_json::to_value(&certificate).unwrap_or_default();
+    }
     if args.json {
         println!("{value}");
     } else {
