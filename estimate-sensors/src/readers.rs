@@ -1,6 +1,6 @@
 //! Readers of raw data files: CSV with a header ([`csv`]), carmen logs ([`carmen`]), the GPS
 //! files of the bundled datasets ([`gps_files`]) and KITTI poses ([`kitti`], reusing
-//! `estimate_core::Trajectory`). NMEA 0183 lives in [`crate::nmea`].
+//! `estimate_core::Trajectory`) and the Victoria Park log as one source ([`victoria_park`]). NMEA 0183 lives in [`crate::nmea`].
 //!
 //! Every reader reports a malformed line as [`ReaderError::Parse`], naming the file, the 1-based
 //! line, the failing field, what was expected and what was found.
@@ -11,6 +11,7 @@ pub mod gps_files;
 pub mod kitti;
 pub mod odometry_pose;
 pub mod sources;
+pub mod victoria_park;
 
 pub use odometry_pose::OdometryPose;
 
