@@ -4,6 +4,8 @@
 //! Exit codes: 0 success, 1 the estimation failed (with a reason), 2 bad input (config, file,
 //! arguments) with a message naming the file, line/column or field and what was expected.
 
+pub mod run;
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -139,7 +141,7 @@ impl CliError {
 
 fn dispatch(command: Command) -> Result<(), CliError> {
     match command {
-        Command::Run { .. } => Err(CliError::not_yet_available("run")),
+        Command::Run { pipeline, json } => run::run(pipeline.as_deref(), json),
         Command::Plugins { .. } => Err(CliError::not_yet_available("plugins")),
         Command::Optimize { .. } => Err(CliError::not_yet_available("optimize")),
         Command::Eval { .. } => Err(CliError::not_yet_available("eval")),

@@ -111,7 +111,8 @@ fn withhold_and_until() {
     assert!(ms.last().unwrap().stamp <= 120.0);
     assert!(ms.last().unwrap().stamp > 119.9);
     let withheld: Vec<&Measurement> = ms.iter().filter(|m| m.channel == "gps_withheld").collect();
-    assert!(withheld.len() >= 45, "{}", withheld.len());
+    // 30 fixes of aa3_gpsx.csv fall in [30 s, 40 s] (a 3 s gap inside).
+    assert_eq!(withheld.len(), 30);
     assert!(withheld.iter().all(|m| (30.0..=40.0).contains(&m.stamp)));
     assert!(
         ms.iter()

@@ -14,6 +14,7 @@
 //! gps_channel = "gps"
 //! wheelbase = 2.83                 # L [m]
 //! encoder_offset = 0.76            # H [m]: rear-left encoder wheel to the rear-axle centre
+//! steering_calibration = [1.0, 0.0] # α = scale·steering_rad + offset; ACFR ASCII: [1.05919, 0.00261]
 //! gps_origin = "first_fix"         # or "file": keep the file's local coordinates
 //! # until = 120.0                  # stop after this stamp [s]
 //! # withhold = [[300.0, 330.0]]    # fixes in these intervals go to `withheld_channel` instead
@@ -35,6 +36,10 @@
 //! The readings carry `v_c`, so the `ackermann_odometry` sensor (bicycle model about the
 //! rear-axle centre) needs no Victoria-Park-specific option. The laser sits `a = 0.95 m` ahead
 //! of the front axle and `b = 0.5 m` left; the GPS antenna position is not documented.
+//!
+//! The steering of `aa3_dr.mat` is the original calibration; the ACFR ASCII release (`DRS.txt`)
+//! re-calibrated it as `1.05919·α + 0.00261` (PROVENANCE.md, fit residual 3e-5 rad), which
+//! `steering_calibration` applies (before the speed conversion).
 //!
 //! Each reading is the motion *since the previous reading* (what `ackermann_odometry` expects):
 //! the speed and steering of the newest DR sample at or before the start of the interval, held
@@ -244,6 +249,8 @@ pub struct VictoriaParkOptions {
     pub withheld_channel: String,
     /// The speed conversion's geometry.
     pub geometry: VehicleGeometry,
+    /// Steering calibration `α = scale · α_file + offset` (identity by default).
+    pub steering_calibration: [f64; 2],
     /// Origin of the GPS coordinates.
     pub gps_origin: GpsOrigin,
     /// Last stamp emitted [s since the log's start], if limited.
@@ -259,6 +266,7 @@ impl Default for VictoriaParkOptions {
             gps_channel: default_gps_channel(),
             withheld_channel: default_withheld_channel(),
             geometry: VehicleGeometry::default(),
+            steering_calibration: [1.0, 0.0],
             gps_origin: GpsOrigin::default(),
             until: None,
             withhold: Vec::new(),
@@ -340,10 +348,12 @@ impl VictoriaParkLog {
         };
         let dr_origin = |line| Origin::new(self.dr_file.clone(), line);
         // The held input: (v_c, α, line) of the newest DR sample at or before the last event.
+        let [scale, offset] = o.steering_calibration;
         let convert = |s: &Stamped<DrSample>| {
+            let steering = scale * s.value.steering + offset;
             o.geometry
-                .centre_speed(s.value.speed, s.value.steering)
-                .map(|v| (v, s.value.steering, s.line))
+                .centre_speed(s.value.speed, steering)
+                .map(|v| (v, steering, s.line))
                 .ok_or_else(|| {
                     ReaderError::parse(
                         &self.dr_file,
@@ -353,7 +363,7 @@ impl VictoriaParkLog {
                             "a steering angle with 1 − tan(α)·H/L ≥ 0.05 (H = {}, L = {})",
                             o.geometry.encoder_offset, o.geometry.wheelbase
                         ),
-                        s.value.steering.to_string(),
+                        steering.to_string(),
                     )
                 })
         };
@@ -438,6 +448,10 @@ fn default_withheld_channel() -> String {
     "gps_withheld".into()
 }
 
+fn default_calibration() -> [f64; 2] {
+    [1.0, 0.0]
+}
+
 fn default_wheelbase() -> f64 {
     VehicleGeometry::default().wheelbase
 }
@@ -466,6 +480,10 @@ pub struct VictoriaParkConfig {
     /// Lateral offset `H` of the rear-left encoder wheel [m] (default 0.76).
     #[serde(default = "default_encoder_offset")]
     pub encoder_offset: f64,
+    /// Steering calibration `[scale, offset]`: `α = scale · steering_rad + offset` (default
+    /// `[1, 0]`; the ACFR ASCII release's re-calibration is `[1.05919, 0.00261]`).
+    #[serde(default = "default_calibration")]
+    pub steering_calibration: [f64; 2],
     /// `"first_fix"` (default) or `"file"`.
     #[serde(default)]
     pub gps_origin: GpsOrigin,
@@ -494,6 +512,7 @@ impl VictoriaParkConfig {
                 wheelbase: self.wheelbase,
                 encoder_offset: self.encoder_offset,
             },
+            steering_calibration: self.steering_calibration,
             gps_origin: self.gps_origin,
             until: self.until,
             withhold: self.withhold.clone(),
@@ -506,6 +525,9 @@ impl VictoriaParkConfig {
         }
         if !(self.encoder_offset.is_finite() && self.encoder_offset >= 0.0) {
             return Err(ctx.invalid("encoder_offset", "a finite non-negative length [m]"));
+        }
+        if self.steering_calibration.iter().any(|v| !v.is_finite()) {
+            return Err(ctx.invalid("steering_calibration", "[scale, offset], two finite numbers"));
         }
         if self.until.is_some_and(|u| !u.is_finite()) {
             return Err(ctx.invalid("until", "a finite stamp [s]"));
@@ -624,6 +646,7 @@ submit_plugin!(
         gps_channel: default_gps_channel(),
         wheelbase: default_wheelbase(),
         encoder_offset: default_encoder_offset(),
+        steering_calibration: [1.05919, 0.00261],
         gps_origin: GpsOrigin::FirstFix,
         until: None,
         withhold: vec![[300.0, 330.0]],
