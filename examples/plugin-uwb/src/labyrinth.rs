@@ -12,7 +12,8 @@
 //! (The readme numbers the odometry variances 9-11; in the file they directly follow the wheel
 //! base, so an `odom2diff` line has 9 fields.)
 //!
-//! `range2` becomes a [`UwbRange`] on the UWB channel. `odom2diff` gives wheel *speeds* at a
+//! `range2` becomes a [`UwbRange`] on the UWB channel. `odom2diff` gives wheel *speeds* (with
+//! the wheel labels of [`WheelLabels`]: by default swapped against the readme) at a
 //! stamp, while the framework's `diff_drive_odometry` sensor consumes a
 //! [`WheelReading`]: the wheel *displacements since the previous reading*. The conversion is
 //! `Δd = v̄ · (t_k − t_{k−1})` with `v̄` chosen by [`OdometryIntegration`] (default: the
@@ -49,6 +50,23 @@ pub enum OdometryIntegration {
     HoldCurrent,
 }
 
+/// Which logged wheel speed is the right wheel (`wheel_labels = "..."`).
+///
+/// Checked against the ground truth: the log's turns come out counter-clockwise-positive in the
+/// anchors' (ground-truth) frame only when its `v_right` column is taken as the *left* wheel, and
+/// the dead-reckoned path then matches the ground truth best with a wheel separation of
+/// 0.157 m = 2 × the logged 0.0785 m (which is therefore the wheel-to-centre distance): 0.06 m
+/// ATE after SE(2) alignment, against 0.9 m with the labels as documented and 0.0785 m.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WheelLabels {
+    /// Column 3 is the left wheel, column 4 the right one (default; see above).
+    #[default]
+    Swapped,
+    /// Column 3 is the right wheel, as the readme says.
+    AsDocumented,
+}
+
 /// Config of the `uwb_labyrinth` source.
 ///
 /// ```toml
@@ -58,6 +76,7 @@ pub enum OdometryIntegration {
 /// uwb_channel = "uwb"             # default
 /// odometry_channel = "wheels"     # default
 /// odometry_integration = "trapezoid"   # or "hold_previous", "hold_current"
+/// wheel_labels = "swapped"        # or "as_documented"; see WheelLabels
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -73,6 +92,9 @@ pub struct LabyrinthConfig {
     /// Speed-to-displacement conversion.
     #[serde(default)]
     pub odometry_integration: OdometryIntegration,
+    /// Which column is the right wheel.
+    #[serde(default)]
+    pub wheel_labels: WheelLabels,
 }
 
 fn default_uwb_channel() -> String {
@@ -92,6 +114,7 @@ impl LabyrinthConfig {
             uwb_channel: default_uwb_channel(),
             odometry_channel: default_odometry_channel(),
             odometry_integration: OdometryIntegration::default(),
+            wheel_labels: WheelLabels::default(),
         }
     }
 }
@@ -170,10 +193,8 @@ impl Line<'_> {
     }
 }
 
-const RANGE_LAYOUT: &str =
-    "range2 stamp range variance anchor_x anchor_y anchor_id [snr]";
-const ODOM_LAYOUT: &str =
-    "odom2diff stamp v_right v_left v_y wheel_base var_right var_left var_y";
+const RANGE_LAYOUT: &str = "range2 stamp range variance anchor_x anchor_y anchor_id [snr]";
+const ODOM_LAYOUT: &str = "odom2diff stamp v_right v_left v_y wheel_base var_right var_left var_y";
 
 /// Parses the text of a Labyrinth input file; `file` names it in the measurements' origins and
 /// in errors. Blank lines and `#` comments are skipped.
@@ -232,8 +253,12 @@ pub fn parse_labyrinth(
             "odom2diff" => {
                 line.expect_fields(9, ODOM_LAYOUT)?;
                 let stamp = line.number(2, "stamp")?;
-                let v_right = line.number(3, "v_right")?;
-                let v_left = line.number(4, "v_left")?;
+                let col3 = line.number(3, "v_right")?;
+                let col4 = line.number(4, "v_left")?;
+                let (v_right, v_left) = match config.wheel_labels {
+                    WheelLabels::Swapped => (col4, col3),
+                    WheelLabels::AsDocumented => (col3, col4),
+                };
                 line.number(5, "v_y")?;
                 let wheel_base = line.number(6, "wheel_base")?;
                 for (col, what) in [(7, "var_right"), (8, "var_left"), (9, "var_y")] {
@@ -267,7 +292,12 @@ pub fn parse_labyrinth(
                 out.push((
                     stamp,
                     0,
-                    Measurement::new(stamp, &config.odometry_channel, line.origin.clone(), reading),
+                    Measurement::new(
+                        stamp,
+                        &config.odometry_channel,
+                        line.origin.clone(),
+                        reading,
+                    ),
                 ));
             }
             other => {

@@ -15,12 +15,14 @@
 //! full `estimate` command line with this crate's plugins linked).
 
 pub mod labyrinth;
+pub mod prior;
 pub mod range;
 pub mod sensor;
 
 pub use labyrinth::{
-    LabyrinthConfig, LabyrinthLog, OdometryIntegration, ground_truth_to_tum, parse_ground_truth,
-    parse_labyrinth, read_labyrinth,
+    LabyrinthConfig, LabyrinthLog, OdometryIntegration, WheelLabels, ground_truth_to_tum,
+    parse_ground_truth, parse_labyrinth, read_labyrinth,
 };
+pub use prior::InitialPoseConfig;
 pub use range::{UwbRange, UwbRangeResidual};
 pub use sensor::{RangeGate, UwbRangeConfig};

@@ -99,10 +99,6 @@ impl Residual1<3, 1> for UwbRangeResidual {
         let l = Vector2::new(self.lever.x, self.lever.y);
         let dp_dtheta = r * Vector2::new(-l.y, l.x);
         let dp_drho = u.transpose() * r;
-        Some(Matrix1x3::new(
-            dp_drho[0],
-            dp_drho[1],
-            u.dot(&dp_dtheta),
-        ))
+        Some(Matrix1x3::new(dp_drho[0], dp_drho[1], u.dot(&dp_dtheta)))
     }
 }

@@ -6,7 +6,8 @@
 use std::path::{Path, PathBuf};
 
 use estimate::core::{
-    Alignment, BuildContext, ConfigFormat, EvalOptions, PipelineConfig, Runner, Trajectory, evaluate,
+    Alignment, BuildContext, ConfigFormat, EvalOptions, PipelineConfig, Runner, Trajectory,
+    evaluate,
 };
 use estimate::manifold::SE2;
 use estimate_plugin_uwb as _;
@@ -25,7 +26,9 @@ fn ate(keep: impl Fn(&str) -> bool) -> (f64, f64) {
     let origin = path.display().to_string();
     let mut config = PipelineConfig::from_str(text, ConfigFormat::Toml, &origin).unwrap();
     config.sensors.retain(|s| keep(s.id()));
-    let outcome = Runner::new(config, BuildContext::for_file(&path)).run().unwrap();
+    let outcome = Runner::new(config, BuildContext::for_file(&path))
+        .run()
+        .unwrap();
     let result = outcome.result;
     let (mut stamps, mut poses) = (Vec::new(), Vec::new());
     for (t, key) in result.timeline.states() {
@@ -58,17 +61,26 @@ fn ekf_with_uwb_beats_odometry_alone() {
         "Labyrinth ATE RMSE: EKF odometry+UWB {uwb_raw:.3} m (unaligned), {uwb_se2:.3} m (SE2-aligned); \
          odometry only {odo_raw:.3} m (unaligned), {odo_se2:.3} m (SE2-aligned)"
     );
-    // In the anchors' frame, without any alignment, the fused run is decimetre-level...
-    assert!(uwb_raw < 0.25, "EKF+UWB ATE {uwb_raw} m");
-    // ... and well below odometry alone even when odometry gets the best rigid alignment.
-    assert!(uwb_se2 < 0.5 * odo_se2, "EKF+UWB {uwb_se2} m vs odometry {odo_se2} m");
-    assert!(uwb_raw < 0.2 * odo_raw);
+    // In the anchors' (= ground truth's) frame, without any alignment, the fused run is
+    // decimetre-level (0.094 m when written), more than ten times better than odometry alone,
+    // which cannot know where it started.
+    assert!(uwb_raw < 0.15, "EKF+UWB ATE {uwb_raw} m");
+    assert!(
+        uwb_raw < 0.1 * odo_raw,
+        "EKF+UWB {uwb_raw} m vs odometry {odo_raw} m"
+    );
+    // Given the best rigid alignment to the truth (an oracle), this short, clean odometry is
+    // itself excellent (0.059 m): the fused run stays close (0.073 m) despite the ~0.12 m
+    // range bias of the UWB (longer than the true distance, all four anchors).
+    assert!(uwb_se2 < 0.15, "EKF+UWB aligned ATE {uwb_se2} m");
+    assert!(odo_se2 < 0.15, "odometry aligned ATE {odo_se2} m");
 }
 
 #[test]
-#[ignore = "needs the tum and metrics_json outputs from the outputs branch"]
 fn pipeline_file_loads_with_the_plugins_linked() {
     let config = PipelineConfig::load(pipeline()).unwrap();
     let ids: Vec<&str> = config.sensors.iter().map(|s| s.id()).collect();
-    assert_eq!(ids, ["wheels", "uwb"]);
+    assert_eq!(ids, ["wheels", "start", "uwb"]);
+    assert_eq!(config.outputs.len(), 2);
+    assert!(config.reference.is_some());
 }

@@ -18,7 +18,11 @@ fn the_registry_lists_this_crates_plugins() {
         .collect();
     assert_eq!(
         ours,
-        [(Role::Source, "uwb_labyrinth"), (Role::Sensor, "uwb_range")]
+        [
+            (Role::Source, "uwb_labyrinth"),
+            (Role::Sensor, "se2_initial_pose"),
+            (Role::Sensor, "uwb_range")
+        ]
     );
     // ... next to the framework's own, which the pipeline reuses.
     assert!(find(Role::Sensor, "diff_drive_odometry").is_some());
@@ -26,12 +30,15 @@ fn the_registry_lists_this_crates_plugins() {
 
 #[test]
 fn examples_round_trip_through_the_trait_objects() {
-    let sensor = find(Role::Sensor, "uwb_range").unwrap();
-    let text = sensor.example.to_string();
-    let cfg: Box<dyn SensorConfig> = parse_config(&text, ConfigFormat::Json, "<example>").unwrap();
-    assert_eq!(serde_json::to_value(&cfg).unwrap(), sensor.example);
-    assert_eq!(cfg.id(), "uwb");
-    cfg.build(&BuildContext::default()).unwrap();
+    for (name, id) in [("uwb_range", "uwb"), ("se2_initial_pose", "start")] {
+        let sensor = find(Role::Sensor, name).unwrap();
+        let text = sensor.example.to_string();
+        let cfg: Box<dyn SensorConfig> =
+            parse_config(&text, ConfigFormat::Json, "<example>").unwrap();
+        assert_eq!(serde_json::to_value(&cfg).unwrap(), sensor.example);
+        assert_eq!(cfg.id(), id);
+        cfg.build(&BuildContext::default()).unwrap();
+    }
 
     let source = find(Role::Source, "uwb_labyrinth").unwrap();
     let text = source.example.to_string();

@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 use estimate::core::{BuildContext, ConfigFormat, SourceConfig, SourceError, parse_config};
 use estimate::sensors::odometry::diff_drive::WheelReading;
 use estimate_plugin_uwb::{
-    LabyrinthConfig, OdometryIntegration, UwbRange, ground_truth_to_tum, parse_ground_truth,
-    parse_labyrinth, read_labyrinth,
+    LabyrinthConfig, OdometryIntegration, UwbRange, WheelLabels, ground_truth_to_tum,
+    parse_ground_truth, parse_labyrinth, read_labyrinth,
 };
 
 fn data(name: &str) -> PathBuf {
@@ -24,11 +24,21 @@ fn parses_the_real_log() {
     assert_eq!(log.measurements.len(), 466);
     assert_eq!(log.count("uwb"), 233);
     assert_eq!(log.count("wheels"), 233);
-    assert_eq!(log.stamp_range("uwb"), Some((0.127943992614746, 29.9021980762482)));
-    assert_eq!(log.stamp_range("wheels"), Some((0.127943992614746, 29.9021980762482)));
+    assert_eq!(
+        log.stamp_range("uwb"),
+        Some((0.127943992614746, 29.9021980762482))
+    );
+    assert_eq!(
+        log.stamp_range("wheels"),
+        Some((0.127943992614746, 29.9021980762482))
+    );
 
     // Sorted by stamp, odometry first at equal stamps (file: all ranges, then all odometry).
-    assert!(log.measurements.windows(2).all(|w| w[0].stamp <= w[1].stamp));
+    assert!(
+        log.measurements
+            .windows(2)
+            .all(|w| w[0].stamp <= w[1].stamp)
+    );
     assert_eq!(log.measurements[0].channel, "wheels");
     assert_eq!(log.measurements[0].origin.line, 234);
     assert_eq!(log.measurements[1].channel, "uwb");
@@ -69,6 +79,7 @@ fn integration_modes_differ_only_by_the_speed_used() {
                 odom2diff 0.5 3 4 0 0.0785 0.0001 0.0001 0.0001\n";
     let file = Path::new("mem.txt");
     let mut cfg = LabyrinthConfig::new(file);
+    cfg.wheel_labels = WheelLabels::AsDocumented;
     let get = |cfg: &LabyrinthConfig| {
         let log = parse_labyrinth(text, file, cfg).unwrap();
         *log.measurements[1].payload_as::<WheelReading>().unwrap()
@@ -78,6 +89,8 @@ fn integration_modes_differ_only_by_the_speed_used() {
     assert_eq!(get(&cfg), WheelReading::new(0.5, 1.0));
     cfg.odometry_integration = OdometryIntegration::HoldCurrent;
     assert_eq!(get(&cfg), WheelReading::new(1.5, 2.0));
+    cfg.wheel_labels = WheelLabels::Swapped;
+    assert_eq!(get(&cfg), WheelReading::new(2.0, 1.5));
 }
 
 fn parse_error(text: &str) -> String {
@@ -102,19 +115,31 @@ fn malformed_lines_are_errors_at_file_and_line() {
     let e = parse_error(&format!("{good}pose2 0.2 1 2 3\n"));
     assert!(e.starts_with("bad_log.txt:4: ") && e.contains("unknown measurement type `pose2`"));
 
-    let e = parse_error("odom2diff 0.1 1 1 0 0.0785 0.0001 0.0001 0.0001\nodom2diff 0.1 1 1 0 0.0785 0.0001 0.0001 0.0001\n");
-    assert!(e.starts_with("bad_log.txt:2: ") && e.contains("must increase"), "{e}");
+    let e = parse_error(
+        "odom2diff 0.1 1 1 0 0.0785 0.0001 0.0001 0.0001\nodom2diff 0.1 1 1 0 0.0785 0.0001 0.0001 0.0001\n",
+    );
+    assert!(
+        e.starts_with("bad_log.txt:2: ") && e.contains("must increase"),
+        "{e}"
+    );
 
     let e = parse_error("odom2diff 0.1 1 NaN 0 0.0785 0.0001 0.0001 0.0001\n");
-    assert!(e.starts_with("bad_log.txt:1: ") && e.contains("column 4 (v_left)"), "{e}");
+    assert!(
+        e.starts_with("bad_log.txt:1: ") && e.contains("column 4 (v_left)"),
+        "{e}"
+    );
 
     let e = parse_error("range2 0.1 -1 0.01 0 0 105 0\n");
-    assert!(e.starts_with("bad_log.txt:1: ") && e.contains("non-negative range"), "{e}");
+    assert!(
+        e.starts_with("bad_log.txt:1: ") && e.contains("non-negative range"),
+        "{e}"
+    );
 }
 
 #[test]
 fn the_source_plugin_builds_from_config_and_streams_in_order() {
-    let text = r#"{"type": "uwb_labyrinth", "path": "Indoor_UWB_Input.txt", "odometry_channel": "odom"}"#;
+    let text =
+        r#"{"type": "uwb_labyrinth", "path": "Indoor_UWB_Input.txt", "odometry_channel": "odom"}"#;
     let cfg: Box<dyn SourceConfig> = parse_config(text, ConfigFormat::Json, "<test>").unwrap();
     let ctx = BuildContext::in_dir(data(""), "<test>").section("source");
     let mut source = cfg.build(&ctx).unwrap();
@@ -131,7 +156,10 @@ fn the_source_plugin_builds_from_config_and_streams_in_order() {
     let missing = r#"{"type": "uwb_labyrinth", "path": "nope.txt"}"#;
     let cfg: Box<dyn SourceConfig> = parse_config(missing, ConfigFormat::Json, "<test>").unwrap();
     let err = cfg.build(&ctx).err().unwrap().to_string();
-    assert!(err.contains("source.path") && err.contains("nope.txt"), "{err}");
+    assert!(
+        err.contains("source.path") && err.contains("nope.txt"),
+        "{err}"
+    );
 
     let unknown = r#"{"type": "uwb_labyrinth", "path": "x.txt", "chanel": "uwb"}"#;
     assert!(parse_config::<Box<dyn SourceConfig>>(unknown, ConfigFormat::Json, "<test>").is_err());
@@ -142,10 +170,19 @@ fn a_read_error_mid_run_is_a_positioned_source_error() {
     let dir = std::env::temp_dir().join(format!("uwb_plugin_test_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("broken.txt");
-    std::fs::write(&file, "range2 0.1 2.9 0.01 -0.02 -0.01 105 0\nrange2 0.2 2.9\n").unwrap();
+    std::fs::write(
+        &file,
+        "range2 0.1 2.9 0.01 -0.02 -0.01 105 0\nrange2 0.2 2.9\n",
+    )
+    .unwrap();
     let cfg = LabyrinthConfig::new(&file);
     let mut source = cfg.build(&BuildContext::default()).unwrap();
-    let err = source.next_measurement().unwrap().err().unwrap().to_string();
+    let err = source
+        .next_measurement()
+        .unwrap()
+        .err()
+        .unwrap()
+        .to_string();
     assert!(err.contains("broken.txt:2:"), "{err}");
     assert!(source.next_measurement().is_none());
     std::fs::remove_dir_all(&dir).unwrap();
