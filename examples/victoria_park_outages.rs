@@ -155,7 +155,11 @@ fn place_outages(fixes: &[f64], length: f64, max: usize) -> Vec<[f64; 2]> {
     };
     let count = |a: f64, b: f64| fixes.iter().filter(|t| **t >= a && **t <= b).count() as f64;
     let dense = |a: f64, b: f64| {
-        let inside: Vec<f64> = fixes.iter().copied().filter(|t| *t >= a && *t <= b).collect();
+        let inside: Vec<f64> = fixes
+            .iter()
+            .copied()
+            .filter(|t| *t >= a && *t <= b)
+            .collect();
         inside.len() >= 2
             && inside[0] - a < 2.0
             && b - inside[inside.len() - 1] < 2.0
@@ -164,7 +168,9 @@ fn place_outages(fixes: &[f64], length: f64, max: usize) -> Vec<[f64; 2]> {
     // Converged before (dense fixes for 10 s), measurable inside (at least half the nominal
     // 5 Hz, fixes in the last 2 s) and GPS back after.
     let good = |t0: f64, t1: f64| {
-        dense(t0 - 10.0, t0) && count(t0, t1) >= 2.5 * length && count(t1 - 2.0, t1) >= 1.0
+        dense(t0 - 10.0, t0)
+            && count(t0, t1) >= 2.5 * length
+            && count(t1 - 2.0, t1) >= 1.0
             && count(t1, t1 + 5.0) >= 5.0
     };
     let mut out = Vec::new();
@@ -204,10 +210,7 @@ fn main() -> ExitCode {
 
 fn real_main() -> Result<(), Error> {
     let path = std::env::args().nth(1).map_or_else(
-        || {
-            Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("examples/pipelines/victoria_park_ekf.toml")
-        },
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/pipelines/victoria_park_ekf.toml"),
         PathBuf::from,
     );
     let config = PipelineConfig::load(&path)?;
@@ -234,7 +237,10 @@ fn real_main() -> Result<(), Error> {
     println!(
         "  rejected fixes form {} episodes, starting at t = {:?} s",
         jumps.len(),
-        jumps.iter().map(|t| (t * 10.0).round() / 10.0).collect::<Vec<_>>()
+        jumps
+            .iter()
+            .map(|t| (t * 10.0).round() / 10.0)
+            .collect::<Vec<_>>()
     );
     println!(
         "  NIS (dof {dof}): mean {mean_nis:.3}, 95% bounds of the mean [{:.3}, {:.3}], \

@@ -12,6 +12,7 @@ use estimate::cli::run::{DEFAULT_PIPELINE, DEFAULT_PIPELINE_ORIGIN, default_pipe
 use estimate::core::{BuildContext, PipelineConfig, Runner, Source, SourceConfig};
 use estimate::manifold::SE2;
 use estimate::sensors::gnss::PositionEnu;
+use estimate::sensors::odometry::ackermann::AckermannReading;
 use serde_json::Value;
 
 fn root() -> PathBuf {
@@ -58,17 +59,25 @@ fn embedded_default_parses_and_builds_from_the_repo_root() {
     let types: Vec<String> = config
         .outputs
         .iter()
-        .map(|o| serde_json::to_value(o).unwrap()["type"].as_str().unwrap().to_owned())
+        .map(|o| {
+            serde_json::to_value(o).unwrap()["type"]
+                .as_str()
+                .unwrap()
+                .to_owned()
+        })
         .collect();
     assert_eq!(types, ["tum", "metrics_json", "plot"]);
     for o in &config.outputs {
         o.build(&ctx).unwrap();
-        let path = serde_json::to_value(o).unwrap()["path"].as_str().unwrap().to_owned();
+        let path = serde_json::to_value(o).unwrap()["path"]
+            .as_str()
+            .unwrap()
+            .to_owned();
         assert!(path.starts_with("out/"), "{path}");
     }
     // The example pipeline is the same pipeline with paths relative to its own file.
-    let example = PipelineConfig::load(root().join("examples/pipelines/victoria_park_ekf.toml"))
-        .unwrap();
+    let example =
+        PipelineConfig::load(root().join("examples/pipelines/victoria_park_ekf.toml")).unwrap();
     let strip = |c: &PipelineConfig| {
         serde_json::to_string(c)
             .unwrap()
@@ -90,7 +99,7 @@ fn runs_end_to_end_with_a_withheld_30_s_outage() {
     let seconds = start.elapsed().as_secs_f64();
     assert!(seconds < 60.0, "the run took {seconds} s");
 
-    // Finite poses on every state; the trajectory's length is the drive's (~3.6 km).
+    // Finite poses on every state.
     let values = &outcome.result.estimate.values;
     let mut poses = Vec::new();
     for (_, key) in outcome.result.timeline.states() {
@@ -99,10 +108,8 @@ fn runs_end_to_end_with_a_withheld_30_s_outage() {
         poses.push(x.translation());
     }
     assert!(poses.len() > 61_945, "{}", poses.len());
-    let length: f64 = poses.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
-    assert!(length > 3000.0 && length < 4500.0, "length {length} m");
 
-    // The gate rejected the logged jumps (141 m out and back at t ≈ 1242 s among them), and
+    // The gate rejected the logged jumps (the fix 141 m off at t = 1223.3 s, after a 2.2 s gap, among them), and
     // not much more.
     let metrics = &outcome.result.estimate.metrics;
     let rejected = metrics["rejected"].as_u64().unwrap();
@@ -111,9 +118,9 @@ fn runs_end_to_end_with_a_withheld_30_s_outage() {
     assert!(
         list.iter().any(|r| {
             let t = r["stamp"].as_f64().unwrap_or(0.0);
-            (1242.0..1247.0).contains(&t)
+            (1222.0..1226.0).contains(&t)
         }),
-        "the 141 m jump at 1242 s was not rejected: {list:?}"
+        "the 141 m jump at 1223 s was not rejected: {list:?}"
     );
 
     // Position error at the withheld fixes (the 30 s artificial outage).
@@ -123,10 +130,27 @@ fn runs_end_to_end_with_a_withheld_30_s_outage() {
         .unwrap()
         .build(&ctx().section("source"))
         .unwrap();
-    let withheld: Vec<_> = std::iter::from_fn(|| source.next_measurement())
+    let all: Vec<_> = std::iter::from_fn(|| source.next_measurement())
         .map(Result::unwrap)
-        .filter(|m| m.channel == "gps_withheld")
         .collect();
+    let withheld: Vec<_> = all.iter().filter(|m| m.channel == "gps_withheld").collect();
+    // The trajectory's length against the distance the odometry reports (~3.6 km): GPS
+    // corrections add some zig-zag, a diverged filter would add far more.
+    let odometry: f64 = all
+        .iter()
+        .filter_map(|m| m.payload_as::<AckermannReading>())
+        .map(|r| r.speed.abs() * r.dt)
+        .sum();
+    let length: f64 = poses.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+    eprintln!("trajectory {length:.0} m, odometry {odometry:.0} m");
+    assert!(
+        odometry > 3000.0 && odometry < 4500.0,
+        "odometry {odometry} m"
+    );
+    assert!(
+        length > 0.95 * odometry && length < 1.4 * odometry,
+        "length {length} m vs odometry {odometry} m"
+    );
     assert!(withheld.len() > 75, "{} withheld fixes", withheld.len());
     let errors: Vec<f64> = withheld
         .iter()
@@ -137,7 +161,10 @@ fn runs_end_to_end_with_a_withheld_30_s_outage() {
         })
         .collect();
     let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
-    eprintln!("30 s outage at {OUTAGE:?}: RMS {rms:.2} m over {} fixes", errors.len());
+    eprintln!(
+        "30 s outage at {OUTAGE:?}: RMS {rms:.2} m over {} fixes",
+        errors.len()
+    );
     assert!(rms < RMS_BOUND, "RMS {rms} m at the withheld fixes");
 
     // Every output wrote its file.

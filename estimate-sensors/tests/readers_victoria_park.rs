@@ -8,8 +8,8 @@ use std::path::PathBuf;
 use estimate_core::{BuildContext, Measurement, Source, SourceConfig, SourceError};
 use estimate_sensors::gnss::PositionEnu;
 use estimate_sensors::odometry::ackermann::AckermannReading;
-use estimate_sensors::readers::victoria_park::{VehicleGeometry, parse_victoria_dr};
 use estimate_sensors::readers::OnError;
+use estimate_sensors::readers::victoria_park::{VehicleGeometry, parse_victoria_dr};
 
 fn data_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data/victoria_park/aa3_mat_as_csv")
@@ -181,19 +181,35 @@ fn malformed_rows_name_file_and_line() {
     )
     .unwrap();
     std::fs::write(dir.join("gps.csv"), "# h\n1000,1,2\n990,1,2\n").unwrap();
-    let s = source_in(&dir, r#"{"type":"victoria_park","dr":"dr.csv","gps":"gps.csv"}"#);
+    let s = source_in(
+        &dir,
+        r#"{"type":"victoria_park","dr":"dr.csv","gps":"gps.csv"}"#,
+    );
     let err = drain(s).into_iter().find_map(Result::err).unwrap();
     let msg = err.to_string();
-    assert!(msg.contains("dr.csv:3") && msg.contains("speed_mps"), "{msg}");
+    assert!(
+        msg.contains("dr.csv:3") && msg.contains("speed_mps"),
+        "{msg}"
+    );
 
     std::fs::write(
         dir.join("dr.csv"),
         "# time_ms,speed_mps,steering_rad\n1000,2.0,0.0\n",
     )
     .unwrap();
-    let s = source_in(&dir, r#"{"type":"victoria_park","dr":"dr.csv","gps":"gps.csv"}"#);
-    let msg = drain(s).into_iter().find_map(Result::err).unwrap().to_string();
-    assert!(msg.contains("gps.csv:3") && msg.contains("timeGps_ms"), "{msg}");
+    let s = source_in(
+        &dir,
+        r#"{"type":"victoria_park","dr":"dr.csv","gps":"gps.csv"}"#,
+    );
+    let msg = drain(s)
+        .into_iter()
+        .find_map(Result::err)
+        .unwrap()
+        .to_string();
+    assert!(
+        msg.contains("gps.csv:3") && msg.contains("timeGps_ms"),
+        "{msg}"
+    );
 
     // Parse-level: skip mode keeps going.
     let (rows, skipped) =
@@ -202,10 +218,9 @@ fn malformed_rows_name_file_and_line() {
     assert_eq!(skipped[0].line(), Some(2));
 
     // Config errors name the field.
-    let cfg: Box<dyn SourceConfig> = serde_json::from_str(
-        r#"{"type":"victoria_park","dr":"nope.csv","gps":"gps.csv"}"#,
-    )
-    .unwrap();
+    let cfg: Box<dyn SourceConfig> =
+        serde_json::from_str(r#"{"type":"victoria_park","dr":"nope.csv","gps":"gps.csv"}"#)
+            .unwrap();
     let msg = cfg
         .build(&BuildContext::in_dir(&dir, "p.toml"))
         .err()

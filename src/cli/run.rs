@@ -38,7 +38,11 @@ pub const DEFAULT_PIPELINE_ORIGIN: &str = "<embedded default pipeline>";
 /// # Errors
 /// A [`estimate_core::ConfigError`] (only if a plugin it names is not linked).
 pub fn default_pipeline() -> Result<PipelineConfig, estimate_core::ConfigError> {
-    PipelineConfig::from_str(DEFAULT_PIPELINE, ConfigFormat::Toml, DEFAULT_PIPELINE_ORIGIN)
+    PipelineConfig::from_str(
+        DEFAULT_PIPELINE,
+        ConfigFormat::Toml,
+        DEFAULT_PIPELINE_ORIGIN,
+    )
 }
 
 /// The runner for `pipeline`, or for the embedded default (paths resolved against the working

@@ -122,8 +122,7 @@ impl VehicleGeometry {
     /// the vehicle's range, |α| > 74° with the ute's geometry).
     pub fn centre_speed(&self, encoder_speed: f64, steering: f64) -> Option<f64> {
         let den = 1.0 - steering.tan() * self.encoder_offset / self.wheelbase;
-        (den >= 0.05 && steering.abs() < std::f64::consts::FRAC_PI_2)
-            .then(|| encoder_speed / den)
+        (den >= 0.05 && steering.abs() < std::f64::consts::FRAC_PI_2).then(|| encoder_speed / den)
     }
 }
 
@@ -527,7 +526,10 @@ impl VictoriaParkConfig {
             return Err(ctx.invalid("encoder_offset", "a finite non-negative length [m]"));
         }
         if self.steering_calibration.iter().any(|v| !v.is_finite()) {
-            return Err(ctx.invalid("steering_calibration", "[scale, offset], two finite numbers"));
+            return Err(ctx.invalid(
+                "steering_calibration",
+                "[scale, offset], two finite numbers",
+            ));
         }
         if self.until.is_some_and(|u| !u.is_finite()) {
             return Err(ctx.invalid("until", "a finite stamp [s]"));
