@@ -141,7 +141,7 @@ impl LabyrinthLog {
     pub fn stamp_range(&self, channel: &str) -> Option<(f64, f64)> {
         let mut it = self.measurements.iter().filter(|m| m.channel == channel);
         let first = it.next()?.stamp;
-        let last = it.last().map_or(first, |m| m.stamp);
+        let last = it.next_back().map_or(first, |m| m.stamp);
         Some((first, last))
     }
 }
