@@ -175,8 +175,9 @@ fn runs_end_to_end_with_a_withheld_30_s_outage() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// The bound on the RMS error at the withheld fixes of [`OUTAGE`] [m].
-const RMS_BOUND: f64 = 10.0;
+/// The bound on the RMS error at the withheld fixes of [`OUTAGE`] [m] (observed: 2.95 m over 135
+/// fixes; the 30 s outages of the example average 11 m RMS, driven by two bad windows).
+const RMS_BOUND: f64 = 6.0;
 
 #[test]
 fn the_binary_runs_the_default_with_exit_0_and_one_json_object() {
