@@ -1,13 +1,13 @@
 //! The `uwb_labyrinth` source: the TU Chemnitz *Labyrinth* log (libRSF dataset format, see
 //! `data/tuc_chemnitz/PROVENANCE.md` and the dataset's `readme.txt`), and its ground truth.
 //!
-//! One measurement per line, whitespace separated, first token the type, second the stamp [s]:
+//! One measurement per line, whitespace separated, first token the type, second the stamp (s):
 //!
 //! | type | fields after the stamp (1-based columns 3..) |
 //! |---|---|
-//! | `range2` | range [m], variance [m²], anchor x [m], anchor y [m], anchor id, SNR (always 0) |
-//! | `odom2diff` | v_right [m/s], v_left [m/s], v_y [m/s], wheel base [m], var(v_r), var(v_l), var(v_y) |
-//! | `point2` (GT file) | x [m], y [m], 4 covariance entries (zeros) |
+//! | `range2` | range (m), variance (m²), anchor x (m), anchor y (m), anchor id, SNR (always 0) |
+//! | `odom2diff` | v_right (m/s), v_left (m/s), v_y (m/s), wheel base (m), var(v_r), var(v_l), var(v_y) |
+//! | `point2` (GT file) | x (m), y (m), 4 covariance entries (zeros) |
 //!
 //! (The readme numbers the odometry variances 9-11; in the file they directly follow the wheel
 //! base, so an `odom2diff` line has 9 fields.)

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 /// type = "se2_initial_pose"
 /// id = "start"
 /// channel = "wheels"              # the first measurement on it gets the prior
-/// pose = [1.18, 1.18, -3.12]     # x [m], y [m], θ [rad]
+/// pose = [1.18, 1.18, -3.12]     # x (m), y (m), θ (rad)
 /// sigmas = [1.0, 1.0, 0.3]
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -13,11 +13,11 @@ pub struct UwbRange {
     /// The anchor's id as the log names it (the Labyrinth log: `"105"`, `"107"`, ...); the
     /// `uwb_range` sensor looks its position up in its `anchors` table.
     pub anchor: String,
-    /// The measured range d [m].
+    /// The measured range d (m).
     pub range: f64,
-    /// The range variance the log reports [m²], if any (used when the sensor has no `sigma`).
+    /// The range variance the log reports (m²), if any (used when the sensor has no `sigma`).
     pub variance: Option<f64>,
-    /// The anchor position the log reports [m] (x, y, z; z = 0 for a planar log), if any. Only
+    /// The anchor position the log reports (m) (x, y, z; z = 0 for a planar log), if any. Only
     /// informative: the sensor uses the positions in its config.
     pub anchor_position: Option<[f64; 3]>,
 }
@@ -43,11 +43,11 @@ pub struct UwbRange {
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UwbRangeResidual {
-    /// The anchor position a [m].
+    /// The anchor position a (m).
     pub anchor: Vector3<f64>,
-    /// The tag's body-frame lever arm l [m] (`l_z` = tag height).
+    /// The tag's body-frame lever arm l (m) (`l_z` = tag height).
     pub lever: Vector3<f64>,
-    /// The measured range d [m].
+    /// The measured range d (m).
     pub range: f64,
 }
 

@@ -22,7 +22,7 @@ use crate::range::{UwbRange, UwbRangeResidual};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RangeGate {
-    /// The largest accepted innovation [m].
+    /// The largest accepted innovation (m).
     pub max_residual: f64,
     /// How many ranges are accepted ungated first.
     #[serde(default)]
@@ -49,12 +49,12 @@ pub struct UwbRangeConfig {
     /// Input channel of the [`UwbRange`] payloads (defaults to the id).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub channel: Option<String>,
-    /// Anchor id → position `[x, y]` or `[x, y, z]` [m] in the navigation frame.
+    /// Anchor id → position `[x, y]` or `[x, y, z]` (m) in the navigation frame.
     pub anchors: BTreeMap<String, Vec<f64>>,
-    /// Range standard deviation [m]; when absent, the payload's variance is used.
+    /// Range standard deviation (m); when absent, the payload's variance is used.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sigma: Option<f64>,
-    /// The tag's position in the body frame [m] (`z` is the tag height above the state plane).
+    /// The tag's position in the body frame (m) (`z` is the tag height above the state plane).
     #[serde(default)]
     pub lever_arm: [f64; 3],
     /// Outlier gate, if any.
