@@ -6,6 +6,7 @@
 //! |---|---|---|
 //! | source | `uwb_labyrinth` | the TU Chemnitz *Labyrinth* log ([`labyrinth`]): `range2` lines as [`UwbRange`] payloads on the UWB channel, `odom2diff` wheel speeds as the framework's [`WheelReading`](estimate::sensors::odometry::diff_drive::WheelReading) on the odometry channel |
 //! | sensor | `uwb_range` | a UWB range to a known anchor ([`sensor`]): the unary factor `r = ‖t + R·l − a‖ − d` on the SE(2) state at the stamp ([`UwbRangeResidual`], analytic Jacobian) |
+//! | sensor | `se2_initial_pose` | a prior on the SE(2) state of the first measurement on a channel ([`prior`]): a known start pose |
 //!
 //! The odometry is *not* modelled here: the source emits the payload the framework's
 //! `diff_drive_odometry` sensor consumes, so that plugin is reused as is.
