@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use estimate::cli::run::{DEFAULT_PIPELINE, DEFAULT_PIPELINE_ORIGIN, default_pipeline};
-use estimate::core::{BuildContext, PipelineConfig, Runner, Source, SourceConfig};
+use estimate::core::{BuildContext, PipelineConfig, Runner};
 use estimate::manifold::SE2;
 use estimate::sensors::gnss::PositionEnu;
 use estimate::sensors::odometry::ackermann::AckermannReading;
