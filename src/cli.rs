@@ -12,6 +12,7 @@ use clap::{Parser, Subcommand};
 pub mod eval;
 pub mod optimize;
 pub mod plugins;
+pub mod run;
 
 /// The exit code for a failed estimation (did not converge, diverged, ...).
 pub const EXIT_FAILED: u8 = 1;
@@ -151,7 +152,7 @@ impl CliError {
 
 fn dispatch(command: Command) -> Result<(), CliError> {
     match command {
-        Command::Run { .. } => Err(CliError::not_yet_available("run")),
+        Command::Run { pipeline, json } => run::run(pipeline.as_deref(), json),
         Command::Plugins { json } => plugins::run(json),
         Command::Optimize {
             graph,
