@@ -63,7 +63,7 @@ impl<'de> Deserialize<'de> for OrderPolicy {
                 while let Some(key) = map.next_key::<String>()? {
                     match key.as_str() {
                         "reorder_window" if window.is_none() => {
-                            window = Some(map.next_value::<f64>()?)
+                            window = Some(map.next_value::<f64>()?);
                         }
                         "reorder_window" => {
                             return Err(A::Error::duplicate_field("reorder_window"));

@@ -139,7 +139,7 @@ fn binary_linearization_matches_hand_computed_whitening() {
         Offset { z },
         A,
         B,
-        Box::new(Gaussian::from_information(dmatrix![4.0, 2.0; 2.0, 5.0]).unwrap()),
+        Box::new(Gaussian::from_information(&dmatrix![4.0, 2.0; 2.0, 5.0]).unwrap()),
     )
     .unwrap();
     let lin = f.linearize(&v).unwrap();

@@ -30,8 +30,8 @@ fn covariance_information_and_sqrt_information_agree() {
     for n in 1..=6 {
         let cov = random_spd(n, &mut rng);
         let info = cov.clone().try_inverse().unwrap();
-        let from_cov = Gaussian::from_covariance(cov.clone()).unwrap();
-        let from_info = Gaussian::from_information(info.clone()).unwrap();
+        let from_cov = Gaussian::from_covariance(&cov.clone()).unwrap();
+        let from_info = Gaussian::from_information(&info.clone()).unwrap();
         let from_sqrt = Gaussian::from_sqrt_information(from_cov.sqrt_information()).unwrap();
 
         let r = from_cov.sqrt_information();
@@ -84,7 +84,7 @@ fn covariance_information_and_sqrt_information_agree() {
 #[test]
 fn hand_computed_sqrt_information() {
     // Ω = [[4, 2], [2, 5]] = Rᵀ R with R = [[2, 1], [0, 2]].
-    let g = Gaussian::from_information(dmatrix![4.0, 2.0; 2.0, 5.0]).unwrap();
+    let g = Gaussian::from_information(&dmatrix![4.0, 2.0; 2.0, 5.0]).unwrap();
     assert_relative_eq!(
         g.sqrt_information(),
         dmatrix![2.0, 1.0; 0.0, 2.0],
@@ -96,7 +96,7 @@ fn hand_computed_sqrt_information() {
         epsilon = 1e-12
     );
     // And from the covariance Ω⁻¹ = [[5, -2], [-2, 4]] / 16.
-    let g = Gaussian::from_covariance(dmatrix![5.0, -2.0; -2.0, 4.0] / 16.0).unwrap();
+    let g = Gaussian::from_covariance(&(dmatrix![5.0, -2.0; -2.0, 4.0] / 16.0)).unwrap();
     assert_relative_eq!(
         g.sqrt_information(),
         dmatrix![2.0, 1.0; 0.0, 2.0],
@@ -109,7 +109,7 @@ fn fixed_size_constructors_match() {
     let cov = Matrix3::new(0.5, 0.1, 0.0, 0.1, 0.3, 0.05, 0.0, 0.05, 0.2);
     let fixed = Gaussian::from_covariance_fixed(cov).unwrap();
     let dynamic =
-        Gaussian::from_covariance(DMatrix::from_column_slice(3, 3, cov.as_slice())).unwrap();
+        Gaussian::from_covariance(&DMatrix::from_column_slice(3, 3, cov.as_slice())).unwrap();
     assert_eq!(fixed, dynamic);
     let info = Gaussian::from_information_fixed(cov.try_inverse().unwrap()).unwrap();
     assert_relative_eq!(
@@ -124,7 +124,7 @@ fn diagonal_and_isotropic_agree_with_gaussian() {
     let sigmas = [0.5, 2.0, 0.1];
     let variances: Vec<f64> = sigmas.iter().map(|s| s * s).collect();
     let precisions: Vec<f64> = variances.iter().map(|v| 1.0 / v).collect();
-    let full = Gaussian::from_covariance(DMatrix::from_diagonal(&DVector::from_vec(
+    let full = Gaussian::from_covariance(&DMatrix::from_diagonal(&DVector::from_vec(
         variances.clone(),
     )))
     .unwrap();
@@ -193,8 +193,8 @@ fn whitened_residual_has_identity_covariance() {
     ];
     let l = cov.clone().cholesky().unwrap().l();
     for noise in [
-        Gaussian::from_covariance(cov.clone()).unwrap(),
-        Gaussian::from_information(cov.clone().try_inverse().unwrap()).unwrap(),
+        Gaussian::from_covariance(&cov.clone()).unwrap(),
+        Gaussian::from_information(&cov.clone().try_inverse().unwrap()).unwrap(),
     ] {
         let n = 10_000;
         let mut sum = DMatrix::<f64>::zeros(3, 3);
@@ -215,12 +215,12 @@ fn whitened_residual_has_identity_covariance() {
 
 #[test]
 fn nan_and_infinite_entries_are_typed_errors() {
-    let e = Gaussian::from_covariance(dmatrix![1.0, 0.0; 0.0, f64::NAN]).unwrap_err();
+    let e = Gaussian::from_covariance(&dmatrix![1.0, 0.0; 0.0, f64::NAN]).unwrap_err();
     assert!(
         matches!(e, NoiseError::NonFinite { matrix: "covariance", row: 1, col: 1, value } if value.is_nan()),
         "{e:?}"
     );
-    let e = Gaussian::from_information(dmatrix![1.0, f64::INFINITY; 0.0, 1.0]).unwrap_err();
+    let e = Gaussian::from_information(&dmatrix![1.0, f64::INFINITY; 0.0, 1.0]).unwrap_err();
     assert!(
         matches!(
             e,
@@ -275,7 +275,7 @@ fn nan_and_infinite_entries_are_typed_errors() {
 
 #[test]
 fn asymmetric_matrices_are_typed_errors() {
-    let e = Gaussian::from_covariance(dmatrix![1.0, 0.5, 0.0; 0.4, 1.0, 0.0; 0.0, 0.0, 1.0])
+    let e = Gaussian::from_covariance(&dmatrix![1.0, 0.5, 0.0; 0.4, 1.0, 0.0; 0.0, 0.0, 1.0])
         .unwrap_err();
     match e {
         NoiseError::NotSymmetric {
@@ -292,14 +292,14 @@ fn asymmetric_matrices_are_typed_errors() {
         other => panic!("expected NotSymmetric, got {other:?}"),
     }
     assert!(matches!(
-        Gaussian::from_information(dmatrix![2.0, 1.0; 0.0, 2.0]),
+        Gaussian::from_information(&dmatrix![2.0, 1.0; 0.0, 2.0]),
         Err(NoiseError::NotSymmetric {
             matrix: "information",
             ..
         })
     ));
     // Rounding-level asymmetry (below 1e-9 relative) is accepted and symmetrised.
-    let g = Gaussian::from_covariance(dmatrix![1.0, 0.5; 0.5 + 1e-12, 1.0]).unwrap();
+    let g = Gaussian::from_covariance(&dmatrix![1.0, 0.5; 0.5 + 1e-12, 1.0]).unwrap();
     let c = g.covariance();
     assert_eq!(c[(0, 1)], c[(1, 0)]);
 }
@@ -307,7 +307,7 @@ fn asymmetric_matrices_are_typed_errors() {
 #[test]
 fn non_positive_definite_matrices_are_typed_errors() {
     // Eigenvalues 3 and -1: the second pivot fails.
-    let e = Gaussian::from_covariance(dmatrix![1.0, 2.0; 2.0, 1.0]).unwrap_err();
+    let e = Gaussian::from_covariance(&dmatrix![1.0, 2.0; 2.0, 1.0]).unwrap_err();
     match &e {
         NoiseError::NotPositiveDefinite {
             matrix,
@@ -324,11 +324,11 @@ fn non_positive_definite_matrices_are_typed_errors() {
     assert!(e.to_string().contains("not positive definite"));
     // Singular (PSD but not PD) and negative definite.
     assert!(matches!(
-        Gaussian::from_covariance(dmatrix![1.0, 1.0; 1.0, 1.0]),
+        Gaussian::from_covariance(&dmatrix![1.0, 1.0; 1.0, 1.0]),
         Err(NoiseError::NotPositiveDefinite { pivot: 1, .. })
     ));
     assert!(matches!(
-        Gaussian::from_information(dmatrix![-1.0, 0.0; 0.0, 1.0]),
+        Gaussian::from_information(&dmatrix![-1.0, 0.0; 0.0, 1.0]),
         Err(NoiseError::NotPositiveDefinite {
             matrix: "information",
             pivot: 0,
@@ -394,7 +394,7 @@ fn sqrt_information_must_be_upper_triangular_with_positive_diagonal() {
 
 #[test]
 fn wrong_dimensions_and_empty_inputs_are_typed_errors() {
-    let e = Gaussian::from_covariance(DMatrix::identity(2, 3)).unwrap_err();
+    let e = Gaussian::from_covariance(&DMatrix::identity(2, 3)).unwrap_err();
     assert!(
         matches!(
             e,
@@ -407,7 +407,7 @@ fn wrong_dimensions_and_empty_inputs_are_typed_errors() {
         "{e:?}"
     );
     assert!(matches!(
-        Gaussian::from_covariance(DMatrix::zeros(0, 0)),
+        Gaussian::from_covariance(&DMatrix::zeros(0, 0)),
         Err(NoiseError::Empty { what: "covariance" })
     ));
     assert!(matches!(
@@ -423,7 +423,7 @@ fn wrong_dimensions_and_empty_inputs_are_typed_errors() {
 #[test]
 fn mismatched_lengths_give_nan_not_panics() {
     let models: [Box<dyn NoiseModel>; 3] = [
-        Box::new(Gaussian::from_covariance(DMatrix::identity(2, 2)).unwrap()),
+        Box::new(Gaussian::from_covariance(&DMatrix::identity(2, 2)).unwrap()),
         Box::new(Diagonal::from_sigmas(&[1.0, 1.0]).unwrap()),
         Box::new(Isotropic::from_sigma(2, 1.0).unwrap()),
     ];
@@ -466,7 +466,7 @@ fn noise_config_forms_build_the_right_models() {
         ("noise = { sigma = 0.5, dim = 2 }", v.norm_squared() / 0.25),
         (
             "noise = { covariance = [[0.04, 0.01], [0.01, 0.09]] }",
-            Gaussian::from_covariance(dmatrix![0.04, 0.01; 0.01, 0.09])
+            Gaussian::from_covariance(&dmatrix![0.04, 0.01; 0.01, 0.09])
                 .unwrap()
                 .squared_mahalanobis(&v),
         ),

@@ -394,8 +394,7 @@ impl CorrelatedFusion {
                 .innovation_covariance
                 .clone()
                 .cholesky()
-                .map(|ch| innovation.dot(&ch.solve(&innovation)))
-                .unwrap_or(f64::INFINITY);
+                .map_or(f64::INFINITY, |ch| innovation.dot(&ch.solve(&innovation)));
             if d2 > gate.chi2 {
                 self.counters.gated += 1;
                 return Ok(());

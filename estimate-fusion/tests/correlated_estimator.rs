@@ -183,7 +183,7 @@ fn simulate(seed: u64) -> [Record; 2] {
                 key(k - 1),
                 key(k),
                 Box::new(
-                    Gaussian::from_covariance(DMatrix::from_column_slice(3, 3, q.as_slice()))
+                    Gaussian::from_covariance(&DMatrix::from_column_slice(3, 3, q.as_slice()))
                         .unwrap(),
                 ),
             )

@@ -130,7 +130,10 @@ impl Marginals {
         let mut offsets = Vec::with_capacity(requested.len());
         let mut total = 0;
         for &k in &requested {
-            let d = graph.values.get_dyn(k).map_or(0, |v| v.dim());
+            let d = graph
+                .values
+                .get_dyn(k)
+                .map_or(0, estimate_manifold::DynManifold::dim);
             dims.push(d);
             offsets.push(total);
             total += d;

@@ -180,7 +180,11 @@ impl Problem {
                 }
                 &buf[..lin.jacobians.len()]
             } else {
-                jac = lin.jacobians.iter().map(|j| j.as_slice()).collect();
+                jac = lin
+                    .jacobians
+                    .iter()
+                    .map(nalgebra::Matrix::as_slice)
+                    .collect();
                 &jac
             };
             self.normal.add_factor(index, lin.residual.as_slice(), jac);

@@ -51,7 +51,7 @@ impl<G: LieGroup<D>, const D: usize> PoseBetween<G, D> {
         measurement: G,
         information: &DMatrix<f64>,
     ) -> Result<Self, NoiseError> {
-        let noise = Gaussian::from_information(information.clone())?;
+        let noise = Gaussian::from_information(&information.clone())?;
         if noise.dim() != D {
             return Err(NoiseError::Dimension {
                 what: "information rows".to_owned(),

@@ -89,7 +89,7 @@ fn generic_graph(name: &str) -> FactorGraph {
                 nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]),
             ));
         let z = SE3::from_parts(rot, nalgebra::Vector3::new(t[0], t[1], t[2]));
-        let noise = Gaussian::from_information(e.information.clone()).unwrap();
+        let noise = Gaussian::from_information(&e.information.clone()).unwrap();
         graph.add(
             BinaryFactor::<_, 6, 6, 6>::new(
                 BetweenResidual::<SE3, 6>::new(z),

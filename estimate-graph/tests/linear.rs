@@ -54,7 +54,7 @@ fn sparse_assembly_and_cholesky_match_dense() {
             }
             jacs.push(j);
         }
-        let slices: Vec<&[f64]> = jacs.iter().map(|j| j.as_slice()).collect();
+        let slices: Vec<&[f64]> = jacs.iter().map(nalgebra::Matrix::as_slice).collect();
         ne.add_factor(f, b.as_slice(), &slices);
         a_dense.push(row_block);
         b_dense.push(b);

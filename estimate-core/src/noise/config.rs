@@ -59,11 +59,11 @@ impl NoiseConfig {
             Self::Sigmas(s) => Box::new(Diagonal::from_sigmas(s)?),
             Self::Variances(v) => Box::new(Diagonal::from_variances(v)?),
             Self::Isotropic { sigma, dim } => Box::new(Isotropic::from_sigma(*dim, *sigma)?),
-            Self::Covariance(rows) => Box::new(Gaussian::from_covariance(rows_to_matrix(
+            Self::Covariance(rows) => Box::new(Gaussian::from_covariance(&rows_to_matrix(
                 rows,
                 "covariance",
             )?)?),
-            Self::Information(rows) => Box::new(Gaussian::from_information(rows_to_matrix(
+            Self::Information(rows) => Box::new(Gaussian::from_information(&rows_to_matrix(
                 rows,
                 "information",
             )?)?),

@@ -17,14 +17,14 @@ use super::{NoiseError, NoiseModel, check_square_finite, cholesky_lower, validat
 /// use estimate_core::{Gaussian, NoiseModel};
 /// use nalgebra::{dmatrix, dvector};
 ///
-/// let noise = Gaussian::from_covariance(dmatrix![4.0, 0.0; 0.0, 0.25])?;
+/// let noise = Gaussian::from_covariance(&dmatrix![4.0, 0.0; 0.0, 0.25])?;
 /// let mut r = dvector![2.0, 1.0];
 /// assert!((noise.squared_mahalanobis(&r) - 5.0).abs() < 1e-12); // 2²/4 + 1²/0.25
 /// noise.whiten(&mut r);
 /// assert!((r - dvector![1.0, 2.0]).norm() < 1e-12);
 ///
 /// // A non-positive-definite covariance is a typed error, not a panic.
-/// assert!(Gaussian::from_covariance(dmatrix![1.0, 2.0; 2.0, 1.0]).is_err());
+/// assert!(Gaussian::from_covariance(&dmatrix![1.0, 2.0; 2.0, 1.0]).is_err());
 /// # Ok::<(), estimate_core::NoiseError>(())
 /// ```
 #[derive(Debug, Clone, PartialEq)]
@@ -43,9 +43,9 @@ impl Gaussian {
     /// [`NoiseError::Empty`], [`NoiseError::Dimension`] (not square), [`NoiseError::NonFinite`],
     /// [`NoiseError::NotSymmetric`] (beyond `1e-9` relative) or
     /// [`NoiseError::NotPositiveDefinite`].
-    pub fn from_covariance(covariance: DMatrix<f64>) -> Result<Self, NoiseError> {
+    pub fn from_covariance(covariance: &DMatrix<f64>) -> Result<Self, NoiseError> {
         const WHAT: &str = "covariance";
-        let (sym, _) = validate_spd(&covariance, WHAT)?;
+        let (sym, _) = validate_spd(covariance, WHAT)?;
         let n = sym.nrows();
         let reversed = DMatrix::from_fn(n, n, |i, j| sym[(n - 1 - i, n - 1 - j)]);
         let l = cholesky_lower(&reversed, WHAT)?;
@@ -62,8 +62,8 @@ impl Gaussian {
     /// # Errors
     /// As [`from_covariance`](Self::from_covariance), for the information matrix, plus
     /// [`NoiseError::NonFinite`] if the implied covariance overflows.
-    pub fn from_information(information: DMatrix<f64>) -> Result<Self, NoiseError> {
-        let (_, l) = validate_spd(&information, "information")?;
+    pub fn from_information(information: &DMatrix<f64>) -> Result<Self, NoiseError> {
+        let (_, l) = validate_spd(information, "information")?;
         Self::from_upper(l.transpose())
     }
 
@@ -108,7 +108,7 @@ impl Gaussian {
     pub fn from_covariance_fixed<const N: usize>(
         covariance: SMatrix<f64, N, N>,
     ) -> Result<Self, NoiseError> {
-        Self::from_covariance(DMatrix::from_column_slice(N, N, covariance.as_slice()))
+        Self::from_covariance(&DMatrix::from_column_slice(N, N, covariance.as_slice()))
     }
 
     /// The fixed-size convenience form of [`from_information`](Self::from_information).
@@ -118,7 +118,7 @@ impl Gaussian {
     pub fn from_information_fixed<const N: usize>(
         information: SMatrix<f64, N, N>,
     ) -> Result<Self, NoiseError> {
-        Self::from_information(DMatrix::from_column_slice(N, N, information.as_slice()))
+        Self::from_information(&DMatrix::from_column_slice(N, N, information.as_slice()))
     }
 
     /// From a validated upper-triangular `R` with positive diagonal.

@@ -101,7 +101,7 @@ impl OutputConfig for MetricsJsonOutput {
 
 /// A metrics failure against the reference: bad input when the pair does not match up (no
 /// common stamps, too few poses), a failure otherwise.
-fn metrics_error(reference: &std::path::Path, e: MetricsError) -> WriteError {
+fn metrics_error(reference: &std::path::Path, e: &MetricsError) -> WriteError {
     let msg = format!(
         "metrics against the reference `{}`: {e}",
         reference.display()
@@ -173,7 +173,7 @@ pub fn run_metrics(
         time_offset: 0.0,
         rpe_delta: Delta::Frames(rpe_delta),
     };
-    let err = |e| metrics_error(&config.path, e);
+    let err = |e: MetricsError| metrics_error(&config.path, &e);
     let summary = evaluate(&reference, estimate, &options).map_err(err)?;
     out.insert("eval".into(), to_value(&summary)?);
 

@@ -11,7 +11,7 @@ use nalgebra::{DMatrix, Matrix2, SMatrix, SVector, Vector2, Vector3};
 
 /// A Gaussian noise model from a covariance.
 pub fn noise(cov: &DMatrix<f64>) -> Box<dyn estimate_core::NoiseModel> {
-    Box::new(Gaussian::from_covariance(cov.clone()).unwrap())
+    Box::new(Gaussian::from_covariance(&cov.clone()).unwrap())
 }
 
 /// `r = x_b − F x_a` on `Rn<N>` (a linear motion model, noise `w ~ N(0, Q)`).

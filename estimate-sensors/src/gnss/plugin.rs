@@ -312,7 +312,7 @@ impl GnssSensor {
                     return Ok(out);
                 }
                 let c = DMatrix::from_column_slice(M, M, (cov * scale).as_slice());
-                let noise = Gaussian::from_covariance(c).map_err(|e| failed(&e))?;
+                let noise = Gaussian::from_covariance(&c).map_err(|e| failed(&e))?;
                 let zp: SVector<f64, M> = prev.z.fixed_rows::<M>(0).into_owned();
                 let residual = GnssGaussMarkovResidual::<X, D, M>::new(zp, z, lever, rho);
                 Box::new(
@@ -322,7 +322,7 @@ impl GnssSensor {
             }
             _ => {
                 let c = DMatrix::from_column_slice(M, M, cov.as_slice());
-                let noise = Gaussian::from_covariance(c).map_err(|e| failed(&e))?;
+                let noise = Gaussian::from_covariance(&c).map_err(|e| failed(&e))?;
                 let residual = GnssPositionResidual::<X, D, M>::new(z, lever);
                 Box::new(UnaryFactor::new(residual, key, Box::new(noise)).map_err(|e| failed(&e))?)
             }
