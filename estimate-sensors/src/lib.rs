@@ -14,6 +14,7 @@ pub mod geodesy;
 pub mod gnss;
 pub mod ins;
 pub mod laser;
+pub mod laser_odometry;
 pub mod laser_sim;
 pub mod motion;
 pub mod motor;

@@ -1,0 +1,186 @@
+//! The `laser_odometry` sensor plugin on simulated scans: registration, the measured relative
+//! poses against the truth, the factor Jacobians, and no laser factor for a degenerate corridor.
+#![allow(clippy::unwrap_used)]
+
+use estimate_core::testing::check_factor_jacobians;
+use estimate_core::{
+    BuildContext, ConfigFormat, Factor, Measurement, Origin, Role, SensorConfig, SensorContext,
+    Timeline, Values, find, parse_config,
+};
+use estimate_manifold::{LieGroup, SE2};
+use estimate_sensors::laser::LaserScan;
+use estimate_sensors::laser_odometry::{LaserOdometryConfig, LaserOdometrySensor};
+use estimate_sensors::laser_sim::{LaserConfig, LaserSim, World};
+use estimate_sensors::readers::OdometryPose;
+
+fn scan(sim: &mut LaserSim, pose: &SE2, stamp: f64) -> LaserScan {
+    let s = sim.scan(pose);
+    let c = sim.config();
+    LaserScan {
+        stamp,
+        angle_min: s.angle_min,
+        angle_increment: s.angle_increment,
+        range_min: c.min_range,
+        range_max: c.max_range,
+        ranges: s.ranges,
+    }
+}
+
+fn config(text: &str) -> Box<dyn SensorConfig> {
+    parse_config::<Box<dyn SensorConfig>>(text, ConfigFormat::Toml, "test.toml").unwrap()
+}
+
+/// Feed `(stamp, pose)` scans (plus noisy odometry poses on "odom" if `odom`) and collect
+/// factors, the values of the initial guesses, and the true poses by key.
+fn run(
+    sensor: &mut dyn estimate_core::Sensor,
+    world: World,
+    poses: &[SE2],
+    odom: bool,
+) -> (Vec<Box<dyn Factor>>, Values, Values) {
+    let mut sim = LaserSim::new(world, LaserConfig::default(), 11).unwrap();
+    let mut timeline = Timeline::new();
+    let mut values = Values::new();
+    let mut truth = Values::new();
+    let mut factors = Vec::new();
+    for (i, p) in poses.iter().enumerate() {
+        let t = 0.2 * i as f64;
+        let mut ms = Vec::new();
+        if odom {
+            // Odometry with a 5 % scale error and a heading bias: a rough initial guess.
+            let o = SE2::new(1.05 * p.x(), 1.05 * p.y(), p.theta() * 1.03);
+            ms.push(Measurement::new(
+                t,
+                "odom",
+                Origin::new("<sim>", 2 * i + 1),
+                OdometryPose {
+                    pose: o,
+                    tv: None,
+                    rv: None,
+                },
+            ));
+        }
+        ms.push(Measurement::new(
+            t,
+            "laser",
+            Origin::new("<sim>", 2 * i + 2),
+            scan(&mut sim, p, t),
+        ));
+        for m in &ms {
+            assert!(sensor.accepts(m));
+            let out = {
+                let mut ctx = SensorContext::new(&mut timeline, &values);
+                sensor.process(m, &mut ctx).unwrap()
+            };
+            for (k, v) in out.initial {
+                values.insert_dyn(k, v);
+            }
+            factors.extend(out.factors);
+        }
+        let key = timeline.find(t).unwrap();
+        truth.insert(key, *p);
+    }
+    (factors, values, truth)
+}
+
+fn room_path() -> Vec<SE2> {
+    (0..8)
+        .map(|i| {
+            let s = i as f64;
+            SE2::new(-1.0 + 0.15 * s, -0.5 + 0.04 * s, 0.1 + 0.03 * s)
+        })
+        .collect()
+}
+
+#[test]
+fn registered_with_type_first() {
+    let info = find(Role::Sensor, "laser_odometry").unwrap();
+    let first = info.example.as_object().unwrap().keys().next().unwrap();
+    assert_eq!(first, "type");
+    parse_config::<Box<dyn SensorConfig>>(&info.example.to_string(), ConfigFormat::Json, "ex")
+        .unwrap();
+    let err = parse_config::<Box<dyn SensorConfig>>(
+        "type = \"laser_odometry\"\nid = \"l\"\nmatcher = \"point_to_plane\"\n",
+        ConfigFormat::Toml,
+        "t",
+    );
+    assert!(err.is_err());
+    let err = config("type = \"laser_odometry\"\nid = \"l\"\ncovariance_floor = [0.0, 0.1, 0.1]\n")
+        .build(&BuildContext::default().section("sensors[0]"))
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("covariance_floor"), "{err}");
+}
+
+#[test]
+fn room_factors_match_the_truth() {
+    for (text, odom) in [
+        ("type = \"laser_odometry\"\nid = \"l\"\n", false),
+        (
+            "type = \"laser_odometry\"\nid = \"l\"\nmatcher = \"point_to_point\"\nodom_channel = \"odom\"\n",
+            true,
+        ),
+        (
+            "type = \"laser_odometry\"\nid = \"l\"\nmatcher = \"point_to_line\"\nodom_channel = \"odom\"\n",
+            true,
+        ),
+    ] {
+        let mut s = config(text).build(&BuildContext::default()).unwrap();
+        let poses = room_path();
+        let (factors, values, truth) = run(s.as_mut(), World::room_with_furniture(), &poses, odom);
+        assert_eq!(factors.len(), poses.len() - 1, "{text}");
+        for f in &factors {
+            assert_eq!(f.name(), "laser_odometry");
+            // r = Log(Z⁻¹ Xi⁻¹ Xj) at the true poses: the measured increment's error.
+            let r = f.evaluate(&truth, false).unwrap().residual;
+            assert!(r[0].hypot(r[1]) < 0.03, "{text}: {r}");
+            assert!(r[2].abs() < 0.3f64.to_radians(), "{text}: {r}");
+            check_factor_jacobians(f.as_ref(), &values, 1e-6).unwrap();
+            let mut perturbed = truth.clone();
+            let k = f.keys()[1];
+            let x = *perturbed.get::<SE2, 3>(k).unwrap();
+            perturbed.insert(k, x.compose(&SE2::new(0.2, -0.1, 0.3)));
+            check_factor_jacobians(f.as_ref(), &perturbed, 1e-6).unwrap();
+        }
+        // The initial guesses chain the increments (dead reckoning over 7 steps, first pose at identity,
+        // so compare relative to it).
+        let k0 = truth.keys().next().unwrap();
+        let t0 = *truth.get::<SE2, 3>(k0).unwrap();
+        for k in truth.keys() {
+            let g = values.get::<SE2, 3>(k).unwrap();
+            let t = t0.inverse().compose(truth.get::<SE2, 3>(k).unwrap());
+            let d = g.inverse().compose(&t);
+            assert!(
+                d.x().hypot(d.y()) < 0.1 && d.theta().abs() < 0.03,
+                "{text}: {d:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn corridor_gives_no_laser_factor() {
+    let cfg: LaserOdometryConfig =
+        serde_json::from_str(r#"{"id": "l", "odom_channel": "odom"}"#).unwrap();
+    let poses: Vec<SE2> = (0..3)
+        .map(|i| SE2::new(0.3 * i as f64, 0.0, 0.01 * i as f64))
+        .collect();
+    let mut s = LaserOdometrySensor::new(cfg.clone());
+    let (factors, values, _) = run(&mut s, World::corridor(), &poses, true);
+    assert!(factors.is_empty());
+    assert_eq!(s.counts().degenerate, 2, "{}", s.counts());
+    assert_eq!(s.counts().matched, 0);
+    // The odometry-only guess is used for the new states.
+    assert_eq!(values.len(), 3);
+    // With fallback_sigma, the odometry increment links the states instead (not a laser factor).
+    let mut cfg = cfg;
+    cfg.fallback_sigma = Some([0.05, 0.05, 0.05]);
+    let mut s = LaserOdometrySensor::new(cfg);
+    let (factors, _, _) = run(&mut s, World::corridor(), &poses, true);
+    assert_eq!(factors.len(), 2);
+    assert!(
+        factors
+            .iter()
+            .all(|f| f.name() == "laser_odometry_fallback")
+    );
+}
