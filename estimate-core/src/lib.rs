@@ -40,8 +40,8 @@ pub use noise::{Diagonal, Gaussian, Isotropic, NoiseConfig, NoiseError, NoiseMod
 pub use output::{OutputError, write_atomic};
 pub use pipeline::{Progress, RunError, RunOutcome, Runner, run, run_str};
 pub use plugin::{
-    BuildContext, Estimate, Estimator, EstimatorConfig, EstimatorError, MotionConfig, MotionModel,
-    Output, OutputConfig, OutputReport, PluginDescriptor, PluginInfo, RegistryError,
+    Artifact, BuildContext, Estimate, Estimator, EstimatorConfig, EstimatorError, MotionConfig,
+    MotionModel, Output, OutputConfig, OutputReport, PluginDescriptor, PluginInfo, RegistryError,
     RegistryProblem, Role, RunResult, RunStats, Sensor, SensorConfig, SensorContext, SensorError,
     SensorOutput, Source, SourceConfig, SourceError, WriteError, check_plugins, check_registry,
     find, names, plugins,

@@ -19,6 +19,7 @@
 
 pub mod certification;
 pub mod epgo;
+pub mod estimator;
 pub mod gnc;
 pub mod graph;
 pub mod init;
@@ -35,6 +36,10 @@ pub mod sim;
 
 pub use certification::{Certificate, CertifyParams, certify};
 pub use epgo::{EpgoParams, EpgoReport, epgo};
+pub use estimator::{
+    G2oOutput, GraphEstimator, GraphEstimatorConfig, GraphSolver, POSE_GRAPH_ARTIFACT,
+    POSE_GRAPH_PROVIDERS,
+};
 pub use gnc::{GncLoss, GncParams, GncReport, gnc};
 pub use graph::{FactorGraph, GraphBuildError, Initialization, pose_key};
 pub use marginals::{Gauge, Marginals, MarginalsError};

@@ -53,8 +53,11 @@ impl SensorOutput {
     }
 }
 
+/// A backend artefact shared with the outputs (see [`Estimate::artifacts`]).
+pub type Artifact = std::sync::Arc<dyn core::any::Any + Send + Sync>;
+
 /// An estimator's final answer.
-#[derive(Debug, Clone, Default)]
+#[derive(Clone, Default)]
 pub struct Estimate {
     /// The estimated variables (states are `x*` keys, see the run's [`Timeline`]).
     pub values: Values,
@@ -62,6 +65,23 @@ pub struct Estimate {
     pub covariances: BTreeMap<Key, DMatrix<f64>>,
     /// Backend metrics (iterations, final cost, ...), reported by `estimate run --json`.
     pub metrics: serde_json::Map<String, serde_json::Value>,
+    /// Backend artefacts that outputs may use, by name, downcast with
+    /// `artifact.downcast_ref::<T>()` (e.g. `"pose_graph"` → an
+    /// `estimate_graph::io::PoseGraphFile` from the `graph` estimator, written by the `g2o`
+    /// output). Shared (`Arc`), so cloning an estimate is cheap; an output that finds no artefact
+    /// of the name and type it needs reports a [`WriteError::Missing`](crate::WriteError).
+    pub artifacts: BTreeMap<String, Artifact>,
+}
+
+impl core::fmt::Debug for Estimate {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Estimate")
+            .field("values", &self.values)
+            .field("covariances", &self.covariances)
+            .field("metrics", &self.metrics)
+            .field("artifacts", &self.artifacts.keys().collect::<Vec<_>>())
+            .finish()
+    }
 }
 
 /// Counts of what a run consumed.
