@@ -59,7 +59,7 @@ fn factors(keys: &[Key]) -> Vec<Box<dyn Factor>> {
                 BetweenSE2::new(keys[i], keys[i + 1], step, &information()).expect("noise"),
             ));
         } else {
-            let noise = Gaussian::from_information(information()).expect("noise");
+            let noise = Gaussian::from_information(&information()).expect("noise");
             out.push(Box::new(
                 BinaryFactor::<BetweenResidual<SE2, 3>, 3, 3, 3>::new(
                     BetweenResidual::new(step),
@@ -82,7 +82,7 @@ fn factors(keys: &[Key]) -> Vec<Box<dyn Factor>> {
 
 /// A prior on the last pose: not a between factor, so the g2o output skips it.
 fn prior(key: Key) -> Box<dyn Factor> {
-    let noise = Gaussian::from_information(information()).expect("noise");
+    let noise = Gaussian::from_information(&information()).expect("noise");
     Box::new(
         UnaryFactor::<PriorResidual<SE2, 3>, 3, 3>::new(
             PriorResidual::new(pose(0.0, 0.0, 0.0)),
