@@ -67,6 +67,104 @@ pub fn between_factor(
     .map_err(|e| OdometryError::Factor(e.to_string()))
 }
 
+/// A two-track odometry model (differential drive, skid steer): each model defines its
+/// kinematics, noise and covariance; the sampling of noisy readings from a ground truth, the
+/// between factor and the predicted state are the same for both and provided here.
+pub trait TwoTrackModel {
+    /// The name of the factors this model makes.
+    const FACTOR_NAME: &'static str;
+
+    /// The noise of the right and the left wheel (or track) displacement.
+    fn wheel_noise(&self) -> (&WheelNoise, &WheelNoise);
+
+    /// The standard deviation added to each tangent component of the factor noise
+    /// (see [`between_factor`]).
+    fn factor_floor(&self) -> f64;
+
+    /// Checks the model's parameters.
+    ///
+    /// # Errors
+    /// [`OdometryError`] naming the invalid parameter.
+    fn validate(&self) -> Result<(), OdometryError>;
+
+    /// The pose increment of a reading, in the frame of the previous pose.
+    fn increment(&self, reading: &diff_drive::WheelReading) -> Pose2;
+
+    /// The covariance of [`increment`](Self::increment), in the frame of the previous pose.
+    fn increment_covariance(&self, reading: &diff_drive::WheelReading) -> Matrix3<f64>;
+
+    /// The noise-free reading of the motion `prev → next`.
+    fn reading_between(&self, prev: &Pose2, next: &Pose2) -> diff_drive::WheelReading;
+
+    /// Adds this model's wheel noise to a reading.
+    fn sample_reading<R: rand::Rng + ?Sized>(
+        &self,
+        reading: &diff_drive::WheelReading,
+        rng: &mut R,
+    ) -> diff_drive::WheelReading {
+        let (right, left) = self.wheel_noise();
+        let sr = right.variance(reading.right).sqrt();
+        let sl = left.variance(reading.left).sqrt();
+        diff_drive::WheelReading::new(
+            reading.right + sr * std_normal(rng),
+            reading.left + sl * std_normal(rng),
+        )
+    }
+
+    /// A noisy reading for the ground-truth motion `truth_prev → truth_next`.
+    fn sample_increment<R: rand::Rng + ?Sized>(
+        &self,
+        truth_prev: &Pose2,
+        truth_next: &Pose2,
+        rng: &mut R,
+    ) -> diff_drive::WheelReading {
+        self.sample_reading(&self.reading_between(truth_prev, truth_next), rng)
+    }
+
+    /// Noisy readings for every step of a ground-truth trajectory (`truth.len() − 1` readings,
+    /// reading `k` for the motion `truth[k] → truth[k+1]`).
+    fn sample_trajectory<R: rand::Rng + ?Sized>(
+        &self,
+        truth: &[Pose2],
+        rng: &mut R,
+    ) -> Vec<diff_drive::WheelReading> {
+        truth
+            .windows(2)
+            .map(|w| self.sample_increment(&w[0], &w[1], rng))
+            .collect()
+    }
+
+    /// The between factor `X_{k-1} → X_k` for a reading: measurement = the increment, noise =
+    /// [`increment_covariance`](Self::increment_covariance) mapped to the tangent space at the
+    /// measurement.
+    ///
+    /// # Errors
+    /// [`OdometryError`] for an invalid reading or model, or a covariance that cannot be a
+    /// noise model.
+    fn between_factor(
+        &self,
+        key_prev: Key,
+        key_next: Key,
+        reading: &diff_drive::WheelReading,
+    ) -> Result<OdometryFactor, OdometryError> {
+        reading.validate()?;
+        self.validate()?;
+        between_factor(
+            key_prev,
+            key_next,
+            &self.increment(reading),
+            &self.increment_covariance(reading),
+            self.factor_floor(),
+            Self::FACTOR_NAME,
+        )
+    }
+
+    /// The initial guess of the new state, `X_{k-1} · Z`.
+    fn predict_state(&self, prev: &SE2, reading: &diff_drive::WheelReading) -> SE2 {
+        predict_state(prev, &self.increment(reading))
+    }
+}
+
 /// The default [`between_factor`] floor: 1e-4 (m, rad).
 pub const DEFAULT_FACTOR_FLOOR: f64 = 1e-4;
 

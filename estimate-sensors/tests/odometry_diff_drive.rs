@@ -2,6 +2,7 @@
 //! k1..k5 grouping, both cross-covariance routes, and Monte Carlo checks of every covariance.
 #![allow(clippy::unwrap_used)]
 
+use estimate_sensors::odometry::TwoTrackModel;
 use estimate_sensors::odometry::diff_drive::{DiffDrive, Integration, WheelReading};
 use estimate_sensors::odometry::exact_moments::{
     cross_covariance_eigen, cross_covariance_stein, increment_moments, paper_moments,

@@ -6,6 +6,7 @@
 use estimate_core::testing::check_factor_jacobians;
 use estimate_core::{Factor, Key, Values};
 use estimate_manifold::{LieGroup, SE2};
+use estimate_sensors::odometry::TwoTrackModel;
 use estimate_sensors::odometry::ackermann::{Ackermann, AckermannReading};
 use estimate_sensors::odometry::diff_drive::{DiffDrive, WheelReading};
 use estimate_sensors::odometry::skid_steer::SkidSteer;

@@ -2,6 +2,7 @@
 //! the claimed covariances, inverse kinematics of the samplers.
 #![allow(clippy::unwrap_used)]
 
+use estimate_sensors::odometry::TwoTrackModel;
 use estimate_sensors::odometry::ackermann::{Ackermann, AckermannReading};
 use estimate_sensors::odometry::diff_drive::WheelReading;
 use estimate_sensors::odometry::skid_steer::SkidSteer;

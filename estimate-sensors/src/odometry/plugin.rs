@@ -22,7 +22,7 @@ use super::ackermann::{Ackermann, AckermannReading};
 use super::diff_drive::{DiffDrive, Integration, WheelReading};
 use super::skid_steer::SkidSteer;
 use super::{
-    CovarianceMode, DEFAULT_FACTOR_FLOOR, OdometryError, OdometryFactor, WheelNoise,
+    CovarianceMode, DEFAULT_FACTOR_FLOOR, OdometryError, OdometryFactor, TwoTrackModel, WheelNoise,
     default_factor_floor,
 };
 

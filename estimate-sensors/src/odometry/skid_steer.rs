@@ -18,9 +18,7 @@ use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::diff_drive::WheelReading;
-use super::{
-    OdometryError, Pose2, PoseWithCovariance, WheelNoise, check_positive, relative_pose, std_normal,
-};
+use super::{OdometryError, Pose2, PoseWithCovariance, WheelNoise, check_positive, relative_pose};
 
 /// A skid-steer odometry model; readings are [`WheelReading`]s of the track displacements
 /// (`right` = U_r, `left` = U_l).
@@ -138,70 +136,32 @@ impl SkidSteer {
         let diff = self.track * d.z.tan();
         WheelReading::new(d.x + 0.5 * diff, d.x - 0.5 * diff)
     }
+}
 
-    /// Adds this model's track noise to a reading.
-    pub fn sample_reading<R: rand::Rng + ?Sized>(
-        &self,
-        reading: &WheelReading,
-        rng: &mut R,
-    ) -> WheelReading {
-        let sr = self.noise_right.variance(reading.right).sqrt();
-        let sl = self.noise_left.variance(reading.left).sqrt();
-        WheelReading::new(
-            reading.right + sr * std_normal(rng),
-            reading.left + sl * std_normal(rng),
-        )
+impl super::TwoTrackModel for SkidSteer {
+    const FACTOR_NAME: &'static str = "skid_steer_odometry";
+
+    fn wheel_noise(&self) -> (&WheelNoise, &WheelNoise) {
+        (&self.noise_right, &self.noise_left)
     }
 
-    /// A noisy reading for the ground-truth motion `truth_prev → truth_next`.
-    pub fn sample_increment<R: rand::Rng + ?Sized>(
-        &self,
-        truth_prev: &Pose2,
-        truth_next: &Pose2,
-        rng: &mut R,
-    ) -> WheelReading {
-        self.sample_reading(&self.reading_between(truth_prev, truth_next), rng)
+    fn factor_floor(&self) -> f64 {
+        self.factor_floor
     }
 
-    /// Noisy readings for every step of a ground-truth trajectory (`truth.len() − 1` readings,
-    /// reading `k` for the motion `truth[k] → truth[k+1]`).
-    pub fn sample_trajectory<R: rand::Rng + ?Sized>(
-        &self,
-        truth: &[Pose2],
-        rng: &mut R,
-    ) -> Vec<WheelReading> {
-        truth
-            .windows(2)
-            .map(|w| self.sample_increment(&w[0], &w[1], rng))
-            .collect()
+    fn validate(&self) -> Result<(), OdometryError> {
+        Self::validate(self)
     }
 
-    /// The between factor `X_{k-1} → X_k` for a reading: measurement = the increment, noise =
-    /// [`Self::increment_covariance`] mapped to the tangent space at the measurement.
-    pub fn between_factor(
-        &self,
-        key_prev: estimate_core::Key,
-        key_next: estimate_core::Key,
-        reading: &WheelReading,
-    ) -> Result<super::OdometryFactor, OdometryError> {
-        reading.validate()?;
-        self.validate()?;
-        super::between_factor(
-            key_prev,
-            key_next,
-            &self.increment(reading),
-            &self.increment_covariance(reading),
-            self.factor_floor,
-            "skid_steer_odometry",
-        )
+    fn increment(&self, reading: &WheelReading) -> Pose2 {
+        Self::increment(self, reading)
     }
 
-    /// The initial guess of the new state, `X_{k-1} · Z`.
-    pub fn predict_state(
-        &self,
-        prev: &estimate_manifold::SE2,
-        reading: &WheelReading,
-    ) -> estimate_manifold::SE2 {
-        super::predict_state(prev, &self.increment(reading))
+    fn increment_covariance(&self, reading: &WheelReading) -> Matrix3<f64> {
+        Self::increment_covariance(self, reading)
+    }
+
+    fn reading_between(&self, prev: &Pose2, next: &Pose2) -> WheelReading {
+        Self::reading_between(self, prev, next)
     }
 }
