@@ -7,8 +7,6 @@
 //! simulators behind `estimate simulate`. Every model is a registered plugin. It holds no
 //! estimator: the backends in `estimate-fusion` and `estimate-graph` consume the factors these
 //! models produce without knowing which sensor made them.
-//!
-//! Status: the models arrive with the project's sensors issue; this crate is empty until then.
 
 pub mod geodesy;
 pub mod gnss;
