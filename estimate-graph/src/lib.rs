@@ -1,6 +1,8 @@
 //! Batch pose-graph optimisation for `estimate`: factor graphs over manifold-valued variables,
-//! Gauss-Newton and Levenberg-Marquardt on the manifold with sparse Cholesky (faer), and
-//! g2o/TORO files.
+//! Gauss-Newton and Levenberg-Marquardt on the manifold with sparse Cholesky (faer), Riemannian
+//! gradient descent (RPGO) and its Euclidean baseline (EPGO) of Knuth & Barooah, robust kernels
+//! and GNC, odometry and chordal initialisation, marginal covariances, the SE-Sync optimality
+//! certificate, g2o/TORO files, and the `graph` estimator plugin with its `g2o` output.
 //!
 //! It consumes the factors of `estimate-core` and the groups of `estimate-manifold`; online
 //! filters live in `estimate-fusion`, sensor models in `estimate-sensors`.

@@ -1,10 +1,11 @@
 //! Sensor and motion models, data-source readers and simulators for `estimate`.
 //!
 //! This crate turns raw data into the factors of `estimate-core`: wheel odometry (differential
-//! drive with exact-moments covariance, skid steer, Ackermann), GNSS/DGPS in a local ENU frame,
-//! INS/IMU, heading and pose priors, inter-robot relative measurements and 2D laser scans (with
-//! ICP scan matching), plus the readers for CSV, NMEA, carmen, TUM and KITTI files and the
-//! simulators behind `estimate simulate`. Every model is a registered plugin. It holds no
+//! drive with exact-moments covariance, skid steer, Ackermann, constant velocity), GNSS/DGPS in a
+//! local ENU frame (WGS-84 geodesy, lever arm, datum, Gauss-Markov noise), the INS error model,
+//! motor identification, and 2D laser scans with ICP scan matching and laser odometry, plus the
+//! readers for CSV, NMEA, carmen, Victoria Park and KITTI files and a ray-cast laser simulator.
+//! Every model used from config is a registered plugin. It holds no
 //! estimator: the backends in `estimate-fusion` and `estimate-graph` consume the factors these
 //! models produce without knowing which sensor made them.
 
