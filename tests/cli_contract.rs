@@ -93,8 +93,8 @@ fn plugins_json_lists_name_role_summary_example() {
 
 #[test]
 fn eval_json_matches_evo_on_the_committed_pair() {
-    // Expected values from evo 1.38.1 (estimate-core/tests/data/evo/expected.json, helix pair,
-    // SE(3) Umeyama alignment, RPE over 1 frame).
+    // Expected values written by evo 1.38.1 (estimate-core/tests/data/evo/make_golden.py):
+    // helix pair, SE(3) Umeyama alignment, RPE over 1 frame.
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/estimate-core/tests/data/evo");
     let out = estimate(&[
         "eval",
@@ -112,19 +112,29 @@ fn eval_json_matches_evo_on_the_committed_pair() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v = json_stdout(&out);
-    let close = |key: &str, expected: f64| {
+    let golden: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(format!("{dir}/expected.json")).unwrap_or_default(),
+    )
+    .unwrap_or_default();
+    let pair = &golden["pairs"]["helix"];
+    let se3 = &pair["alignments"]["se3"];
+    let close = |key: &str, expected: &serde_json::Value| {
+        let expected = expected.as_f64().unwrap_or(f64::NAN);
         let got = v[key].as_f64().unwrap_or(f64::NAN);
         assert!(
             (got - expected).abs() <= 1e-9 * expected.abs(),
             "{key}: {got} vs evo {expected}"
         );
     };
-    close("ate_rmse", 0.073_053_298_116_675_96);
-    close("ate_mean", 0.066_637_127_238_015_03);
-    close("ate_max", 0.168_530_954_130_346_33);
-    close("rpe_trans_rmse", 0.048_808_579_786_796_85);
-    close("rpe_rot_rmse_deg", 0.567_316_630_631_965_1);
-    assert_eq!(v["poses_matched"], 183);
+    close("ate_rmse", &se3["ape_trans"]["rmse"]);
+    close("ate_mean", &se3["ape_trans"]["mean"]);
+    close("ate_max", &se3["ape_trans"]["max"]);
+    close("rpe_trans_rmse", &se3["rpe"]["frames_1"]["trans"]["rmse"]);
+    close(
+        "rpe_rot_rmse_deg",
+        &se3["rpe"]["frames_1"]["rot_deg"]["rmse"],
+    );
+    assert_eq!(v["poses_matched"], pair["poses_matched"]);
 }
 
 #[test]
