@@ -222,6 +222,25 @@ pub(crate) fn check_points(name: &str, points: &[Point2<f64>]) -> Result<(), Mat
     Ok(())
 }
 
+/// The input checks every matcher starts with (config ranges, finite points, finite guess);
+/// returns the number of correspondences a match needs: the configured minimum, the inlier
+/// fraction of the current scan, and never fewer than 3.
+pub(crate) fn check_inputs(
+    config: &IcpConfig,
+    reference: &[Point2<f64>],
+    current: &[Point2<f64>],
+    initial_guess: &SE2,
+) -> Result<usize, MatchError> {
+    config.validate()?;
+    check_points("reference", reference)?;
+    check_points("current", current)?;
+    check_pose(initial_guess)?;
+    Ok(config
+        .min_correspondences
+        .max((config.min_inlier_fraction * current.len() as f64).ceil() as usize)
+        .max(3))
+}
+
 /// Check the initial guess is finite.
 pub(crate) fn check_pose(pose: &SE2) -> Result<(), MatchError> {
     if pose.x().is_finite() && pose.y().is_finite() && pose.theta().is_finite() {

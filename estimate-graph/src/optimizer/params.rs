@@ -98,35 +98,50 @@ fn check(
     }
 }
 
+/// The stopping criteria GN and LM share: at least one iteration, non-negative tolerances.
+fn check_stopping(
+    max_iterations: usize,
+    relative_cost_tolerance: f64,
+    absolute_cost_tolerance: f64,
+    step_tolerance: f64,
+) -> Result<(), ParamsError> {
+    check(
+        "max_iterations",
+        max_iterations as f64,
+        max_iterations > 0,
+        "at least 1",
+    )?;
+    check(
+        "relative_cost_tolerance",
+        relative_cost_tolerance,
+        relative_cost_tolerance >= 0.0,
+        "a non-negative number",
+    )?;
+    check(
+        "absolute_cost_tolerance",
+        absolute_cost_tolerance,
+        absolute_cost_tolerance >= 0.0,
+        "a non-negative number",
+    )?;
+    check(
+        "step_tolerance",
+        step_tolerance,
+        step_tolerance >= 0.0,
+        "a non-negative number",
+    )
+}
+
 impl LmParams {
     /// Checks every field's range.
     ///
     /// # Errors
     /// The first field out of range.
     pub fn validate(&self) -> Result<(), ParamsError> {
-        check(
-            "max_iterations",
-            self.max_iterations as f64,
-            self.max_iterations > 0,
-            "at least 1",
-        )?;
-        check(
-            "relative_cost_tolerance",
+        check_stopping(
+            self.max_iterations,
             self.relative_cost_tolerance,
-            self.relative_cost_tolerance >= 0.0,
-            "a non-negative number",
-        )?;
-        check(
-            "absolute_cost_tolerance",
             self.absolute_cost_tolerance,
-            self.absolute_cost_tolerance >= 0.0,
-            "a non-negative number",
-        )?;
-        check(
-            "step_tolerance",
             self.step_tolerance,
-            self.step_tolerance >= 0.0,
-            "a non-negative number",
         )?;
         check(
             "gradient_tolerance",
@@ -191,29 +206,11 @@ impl GnParams {
     /// # Errors
     /// The first field out of range.
     pub fn validate(&self) -> Result<(), ParamsError> {
-        check(
-            "max_iterations",
-            self.max_iterations as f64,
-            self.max_iterations > 0,
-            "at least 1",
-        )?;
-        check(
-            "relative_cost_tolerance",
+        check_stopping(
+            self.max_iterations,
             self.relative_cost_tolerance,
-            self.relative_cost_tolerance >= 0.0,
-            "a non-negative number",
-        )?;
-        check(
-            "absolute_cost_tolerance",
             self.absolute_cost_tolerance,
-            self.absolute_cost_tolerance >= 0.0,
-            "a non-negative number",
-        )?;
-        check(
-            "step_tolerance",
             self.step_tolerance,
-            self.step_tolerance >= 0.0,
-            "a non-negative number",
         )
     }
 }

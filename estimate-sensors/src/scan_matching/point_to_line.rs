@@ -24,8 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use super::covariance::{check_degeneracy, hessian_covariance};
 use super::{
-    Alignment, IcpConfig, MatchError, ScanMatcher, check_points, check_pose, converged, rms_radius,
-    seed_pose,
+    Alignment, IcpConfig, MatchError, ScanMatcher, check_inputs, converged, rms_radius, seed_pose,
 };
 
 /// How the reference points are joined into segments.
@@ -302,14 +301,7 @@ impl ScanMatcher for PointToLineIcp {
         initial_guess: &SE2,
     ) -> Result<Alignment, MatchError> {
         let cfg = &self.config;
-        cfg.validate()?;
-        check_points("reference", reference)?;
-        check_points("current", current)?;
-        check_pose(initial_guess)?;
-        let needed = cfg
-            .min_correspondences
-            .max((cfg.min_inlier_fraction * current.len() as f64).ceil() as usize)
-            .max(3);
+        let needed = check_inputs(cfg, reference, current, initial_guess)?;
         if current.len() < needed {
             return Err(MatchError::TooFewCorrespondences {
                 found: current.len(),

@@ -16,8 +16,7 @@ use nalgebra::{Matrix2, Matrix3, Point2, RowVector3, Vector2};
 use super::correspondence::KdTree2;
 use super::covariance::{check_degeneracy, hessian_covariance};
 use super::{
-    Alignment, IcpConfig, MatchError, ScanMatcher, check_points, check_pose, converged, rms_radius,
-    seed_pose,
+    Alignment, IcpConfig, MatchError, ScanMatcher, check_inputs, converged, rms_radius, seed_pose,
 };
 
 /// The closed-form minimiser of `Σ wᵢ ‖qᵢ − (R pᵢ + T)‖²` (seed 001, eq. 6 and the steps after
@@ -133,14 +132,7 @@ impl ScanMatcher for PointToPointIcp {
         initial_guess: &SE2,
     ) -> Result<Alignment, MatchError> {
         let cfg = &self.config;
-        cfg.validate()?;
-        check_points("reference", reference)?;
-        check_points("current", current)?;
-        check_pose(initial_guess)?;
-        let needed = cfg
-            .min_correspondences
-            .max((cfg.min_inlier_fraction * current.len() as f64).ceil() as usize)
-            .max(3);
+        let needed = check_inputs(cfg, reference, current, initial_guess)?;
         if reference.len() < 3 || current.len() < needed {
             return Err(MatchError::TooFewCorrespondences {
                 found: current.len().min(reference.len()),
