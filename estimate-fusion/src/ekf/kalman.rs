@@ -6,6 +6,30 @@
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
+/// Calls `$dispatch!` with the (state, residual) dimensions that have fixed-size fast paths:
+/// states up to 6, residuals up to 3 (no larger than the state).
+macro_rules! with_fixed_sizes {
+    ($dispatch:ident) => {
+        $dispatch!(
+            (1, 1),
+            (2, 1),
+            (3, 1),
+            (4, 1),
+            (5, 1),
+            (6, 1),
+            (2, 2),
+            (3, 2),
+            (4, 2),
+            (5, 2),
+            (6, 2),
+            (3, 3),
+            (4, 3),
+            (5, 3),
+            (6, 3)
+        )
+    };
+}
+
 /// `(d², K)` for prior covariance `p`, Jacobian `h`, noise `rcov` and innovation `nu`, or `None`
 /// when `S = H P Hᵀ + R` is not positive definite.
 #[must_use]
@@ -23,23 +47,7 @@ pub fn gain(
             }
         };
     }
-    dispatch!(
-        (1, 1),
-        (2, 1),
-        (3, 1),
-        (4, 1),
-        (5, 1),
-        (6, 1),
-        (2, 2),
-        (3, 2),
-        (4, 2),
-        (5, 2),
-        (6, 2),
-        (3, 3),
-        (4, 3),
-        (5, 3),
-        (6, 3)
-    );
+    with_fixed_sizes!(dispatch);
     let pht = p * h.transpose();
     let mut s = h * &pht + rcov;
     super::layout::symmetrise(&mut s);
@@ -83,23 +91,7 @@ pub fn joseph(
             }
         };
     }
-    dispatch!(
-        (1, 1),
-        (2, 1),
-        (3, 1),
-        (4, 1),
-        (5, 1),
-        (6, 1),
-        (2, 2),
-        (3, 2),
-        (4, 2),
-        (5, 2),
-        (6, 2),
-        (3, 3),
-        (4, 3),
-        (5, 3),
-        (6, 3)
-    );
+    with_fixed_sizes!(dispatch);
     let n = p.nrows();
     let ikh = DMatrix::<f64>::identity(n, n) - k * h;
     let mut out = &ikh * p * ikh.transpose() + k * rcov * k.transpose();
