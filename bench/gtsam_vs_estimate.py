@@ -2,7 +2,8 @@
 """GTSAM Levenberg-Marquardt vs estimate-graph's, on the same g2o files in the same run.
 
 Solve time only (GTSAM: optimiser construction + optimize(); estimate: the `seconds` of the
-report, first linearisation to end), best of --repeat runs, both from the same initial values:
+report, from the problem's construction (ordering, symbolic factorisation) to the end), best of
+--repeat runs in one process for both (so both are measured warm), from the same initial values:
 the file's vertices, or odometry composition for files without vertices. GTSAM runs with its
 default LevenbergMarquardtParams and a tight prior on the first pose (as data/g2o/README.md's
 reference costs); estimate with LmParams::default() (tighter tolerances than GTSAM's 1e-5, so it
@@ -88,10 +89,13 @@ def estimate_binary():
 
 
 def estimate_run(binary, path, repeat):
+    """Best of `repeat` solves in one process (the file named `repeat` times), as GTSAM's
+    best of `repeat` runs in this process: both warm."""
+    out = subprocess.run([binary, "--json"] + [path] * repeat, capture_output=True, text=True,
+                         check=True)
     best, cost, iters = float("inf"), None, 0
-    for _ in range(repeat):
-        out = subprocess.run([binary, "--json", path], capture_output=True, text=True, check=True)
-        r = json.loads(out.stdout.strip().splitlines()[-1])
+    for line in out.stdout.strip().splitlines():
+        r = json.loads(line)
         best = min(best, r["seconds"])
         cost, iters = r["final_cost"], r["iterations"]
     return best, cost, iters

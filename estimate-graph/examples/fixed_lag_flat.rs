@@ -1,7 +1,8 @@
 //! Time per step of the fixed-lag smoother over a long run: a planar robot with odometry at
 //! every step and a pose fix every tenth, a window of 20 states, 10⁵ steps. Prints the mean
-//! time per step over the 1000 steps that end at 10³, 10⁴ and 10⁵, and the log-log slope
-//! between the first and the last (0 when the cost per step does not grow with the run).
+//! time per step of the first 10³ steps and of every block of 10⁴ steps (so the start and the
+//! end of the run can be compared block by block), and the log-log slope between the first
+//! and the last block (0 when the cost per step does not grow with the run).
 //!
 //! `cargo run --release -p estimate-graph --example fixed_lag_flat [-- STEPS]`
 
@@ -39,8 +40,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         SensorOutput::new().with_initial(x(0), Box::new(Erased(guess))),
     )?;
     smoother.fix(x(0));
-    let checkpoints = [1_000, 10_000, 100_000];
-    let block = 1_000;
+    // block ends: 10³, then every 10⁴ steps
+    let checkpoints: Vec<usize> = std::iter::once(1_000)
+        .chain((1..=steps / 10_000).map(|b| b * 10_000))
+        .collect();
     let mut block_seconds = 0.0;
     let mut results = Vec::new();
     let mut max_factors = 0;
@@ -66,20 +69,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         smoother.add(k as f64 * 0.1, out)?;
         let report = smoother.step()?;
         max_factors = max_factors.max(smoother.graph().factors.len());
-        let checkpoint = steps.min(*checkpoints.iter().find(|&&c| c >= k).unwrap_or(&steps));
-        if checkpoint - k < block {
-            block_seconds += report.seconds;
-        }
+        let index = checkpoints.partition_point(|&c| c < k);
+        let checkpoint = steps.min(checkpoints.get(index).copied().unwrap_or(steps));
+        let block_start = if index == 0 {
+            0
+        } else {
+            checkpoints[index - 1].min(checkpoint)
+        };
+        let block = checkpoint - block_start;
+        block_seconds += report.seconds;
         if k == checkpoint {
             let newest = smoother.newest().ok_or("empty window")?.1;
             let est = smoother.estimate().get::<SE2, 3>(newest)?;
             let err = (est.translation() - truth.translation()).norm();
-            results.push((k, block_seconds / block.min(k) as f64, err));
+            results.push((k, block_seconds / block as f64, err));
             println!(
-                "{k:>7} steps: {:8.1} µs per step (mean of the last {} steps), newest-state \
+                "steps {:>6}..{k:<6}: {:8.1} µs per step (mean of {block} steps), newest-state \
                  position error {err:.3} m, {} factors in the window",
-                1e6 * block_seconds / block.min(k) as f64,
-                block.min(k),
+                block_start + 1,
+                1e6 * block_seconds / block as f64,
                 smoother.graph().factors.len()
             );
             block_seconds = 0.0;

@@ -2,8 +2,14 @@
 //! per file: poses, edges, initial and final cost, iterations, solve seconds, termination.
 //!
 //! ```text
-//! cargo run --release -p estimate-graph --example optimize_g2o -- [--gn] [--init auto|vertices|odometry] [--json] FILE...
+//! cargo run --release -p estimate-graph --example optimize_g2o -- [--gn] [--init auto|vertices|odometry] [--json] [--trace] [--lm-params JSON] FILE...
 //! ```
+//!
+//! `--lm-params '{"damping":"diagonal","initial_lambda":1e-4}'` overrides fields of
+//! [`LmParams`] (the others keep their defaults).
+//!
+//! `--trace` prints every iteration (cost before and after, damping, step norm, gain ratio,
+//! accepted) on stderr.
 //!
 //! `seconds` is the solve only (graph construction and file reading excluded), the number the
 //! GTSAM comparison in `bench/gtsam_vs_estimate.py` uses.
@@ -15,6 +21,7 @@ use estimate_graph::{GnParams, Initialization, LmParams, OptimizeOptions, Solver
 fn main() -> ExitCode {
     let mut options = OptimizeOptions::default();
     let mut json = false;
+    let mut trace = false;
     let mut files = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
@@ -22,6 +29,17 @@ fn main() -> ExitCode {
             "--gn" => options.solver = Solver::Gn(GnParams::default()),
             "--lm" => options.solver = Solver::Lm(LmParams::default()),
             "--json" => json = true,
+            "--trace" => trace = true,
+            "--lm-params" => {
+                let text = args.next().unwrap_or_default();
+                match serde_json::from_str::<LmParams>(&text) {
+                    Ok(p) => options.solver = Solver::Lm(p),
+                    Err(e) => {
+                        eprintln!("--lm-params: {e}");
+                        return ExitCode::from(2);
+                    }
+                }
+            }
             "--init" => {
                 options.init = match args.next().as_deref() {
                     Some("auto") => Initialization::Auto,
@@ -44,6 +62,21 @@ fn main() -> ExitCode {
                     eprintln!("warning: {w}");
                 }
                 let r = &run.report;
+                if trace {
+                    for s in &r.steps {
+                        eprintln!(
+                            "{path}: iteration {:>3}: cost {:.12e} -> {:.12e}, lambda {:.1e}, \
+                             step {:.3e}, gain ratio {:.4}, {}",
+                            s.iteration,
+                            s.cost_before,
+                            s.cost_after,
+                            s.lambda,
+                            s.step_norm,
+                            s.gain_ratio,
+                            if s.accepted { "accepted" } else { "rejected" }
+                        );
+                    }
+                }
                 if json {
                     println!(
                         "{{\"file\":{:?},\"poses\":{},\"edges\":{},\"initial_cost\":{:e},\"final_cost\":{:.12e},\"iterations\":{},\"seconds\":{},\"converged\":{},\"solver\":{:?}}}",

@@ -1,5 +1,6 @@
 //! Pose-graph files: g2o (`VERTEX_SE2`, `EDGE_SE2`, `VERTEX_SE3:QUAT`, `EDGE_SE3:QUAT`, `FIX`) and
-//! TORO (`VERTEX2`, `EDGE2`).
+//! TORO (`VERTEX2`, `EDGE2`, `VERTEX3`, `EDGE3`; roll-pitch-yaw angles and their information
+//! converted to the project's quaternions and tangent, see the `toro` module).
 //!
 //! [`read`] / [`parse`] accept both formats, line by line and even mixed in one file, into a
 //! format-neutral [`PoseGraphFile`]: vertices, edges with their information matrices in the
@@ -184,7 +185,7 @@ pub enum GraphIoError {
 pub enum Format {
     /// g2o (`VERTEX_SE2`/`EDGE_SE2`, `VERTEX_SE3:QUAT`/`EDGE_SE3:QUAT`).
     G2o,
-    /// TORO 2D (`VERTEX2`/`EDGE2`).
+    /// TORO (`VERTEX2`/`EDGE2` for planar graphs, `VERTEX3`/`EDGE3` for spatial ones).
     Toro,
 }
 
@@ -200,7 +201,7 @@ impl Format {
             _ => Err(GraphIoError::Unsupported {
                 format: "output",
                 reason: format!(
-                    "{}: expected the extension .g2o (g2o) or .graph / .toro (TORO 2D)",
+                    "{}: expected the extension .g2o (g2o) or .graph / .toro (TORO)",
                     path.display()
                 ),
             }),
@@ -211,8 +212,8 @@ impl Format {
 /// Writes `graph` to `path` in the format its extension names ([`Format::from_path`]).
 ///
 /// # Errors
-/// [`GraphIoError::Unsupported`] for an unknown extension or an SE(3) graph as TORO,
-/// [`GraphIoError::Io`] when the file cannot be written.
+/// [`GraphIoError::Unsupported`] for an unknown extension or, as TORO, an SE(3) pose at gimbal
+/// lock ([`format_toro`]), [`GraphIoError::Io`] when the file cannot be written.
 pub fn write(path: impl AsRef<Path>, graph: &PoseGraphFile) -> Result<(), GraphIoError> {
     let path = path.as_ref();
     match Format::from_path(path)? {
@@ -221,7 +222,7 @@ pub fn write(path: impl AsRef<Path>, graph: &PoseGraphFile) -> Result<(), GraphI
     }
 }
 
-/// Writes `graph` as TORO 2D ([`format_toro`]) to `path` atomically.
+/// Writes `graph` as TORO ([`format_toro`]: 2D or 3D by its poses) to `path` atomically.
 ///
 /// # Errors
 /// As [`format_toro`], and [`GraphIoError::Io`] when the file cannot be written.
@@ -278,7 +279,9 @@ pub fn parse(text: &str, file: &str) -> Result<PoseGraphFile, GraphIoError> {
             g2o::VERTEX_SE2 | g2o::VERTEX_SE3 | g2o::EDGE_SE2 | g2o::EDGE_SE3 | g2o::FIX => {
                 g2o::parse_line(tag, &mut fields)?
             }
-            toro::VERTEX2 | toro::EDGE2 => toro::parse_line(tag, &mut fields)?,
+            toro::VERTEX2 | toro::EDGE2 | toro::VERTEX3 | toro::EDGE3 => {
+                toro::parse_line(tag, &mut fields)?
+            }
             other => {
                 *out.unknown.entry(other.to_owned()).or_insert(0) += 1;
                 continue;

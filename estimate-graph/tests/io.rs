@@ -2,6 +2,8 @@
 #![allow(clippy::unwrap_used)]
 
 use estimate_graph::io::{self, FilePose, GraphIoError};
+use estimate_graph::{FactorGraph, Initialization, LmParams, levenberg_marquardt};
+use nalgebra::{Matrix6, UnitQuaternion, Vector6};
 
 const SE2_TEXT: &str = "\
 # a comment
@@ -310,15 +312,27 @@ fn write_picks_the_format_by_extension_and_rejects_others() {
     let err = io::write(dir.join("a.txt"), &f).unwrap_err();
     assert!(matches!(err, GraphIoError::Unsupported { .. }), "{err}");
     assert!(err.to_string().contains("a.txt") && err.to_string().contains(".graph"));
-    // an SE(3) graph cannot be TORO 2D; the existing file is left as it was
+    // an SE(3) graph is written as TORO 3D
     let se3 = io::read(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../data/g2o/tinyGrid3D.g2o"
     ))
     .unwrap();
-    let err = io::write(dir.join("a.toro"), &se3).unwrap_err();
+    io::write(dir.join("b.toro"), &se3).unwrap();
+    let toro3 = std::fs::read_to_string(dir.join("b.toro")).unwrap();
+    assert!(toro3.starts_with("VERTEX3 0 "), "{}", &toro3[..40]);
+    assert!(toro3.contains("\nEDGE3 0 1 "));
+    // a pose at gimbal lock cannot be TORO; the existing file is left as it was
+    let mut locked = se3.clone();
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    locked.vertices[3].pose = FilePose::Se3 {
+        translation: [0.0; 3],
+        // pitch = π/2 exactly
+        quaternion_xyzw: [0.0, h, 0.0, h],
+    };
+    let err = io::write(dir.join("a.toro"), &locked).unwrap_err();
     assert!(matches!(err, GraphIoError::Unsupported { .. }), "{err}");
-    assert!(err.to_string().contains("SE(3)"), "{err}");
+    assert!(err.to_string().contains("pitch"), "{err}");
     assert_eq!(toro, std::fs::read_to_string(dir.join("a.toro")).unwrap());
     // a directory that does not exist is an I/O error naming the path
     let missing = dir.join("no/such/dir/x.graph");
@@ -326,4 +340,179 @@ fn write_picks_the_format_by_extension_and_rejects_others() {
     assert!(matches!(err, GraphIoError::Io { .. }), "{err}");
     assert!(err.to_string().contains("x.graph"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The rotation of a file quaternion (normalised), for comparisons up to the quaternion's sign.
+fn rotation_of(pose: &FilePose) -> (nalgebra::Vector3<f64>, nalgebra::Matrix3<f64>) {
+    let FilePose::Se3 {
+        translation: t,
+        quaternion_xyzw: q,
+    } = *pose
+    else {
+        panic!("not an SE(3) pose: {pose:?}");
+    };
+    let unit = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]));
+    (
+        nalgebra::Vector3::from(t),
+        unit.to_rotation_matrix().into_inner(),
+    )
+}
+
+#[test]
+fn toro_3d_round_trip_of_3d_datasets_keeps_poses_and_costs() {
+    let dir = temp_dir("toro3d");
+    for name in ["tinyGrid3D", "smallGrid3D"] {
+        let g2o = io::read(format!(
+            "{}/../data/g2o/{name}.g2o",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap();
+        let path = dir.join(format!("{name}.graph"));
+        io::write(&path, &g2o).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.starts_with("VERTEX3 0 "), "{}", &text[..40]);
+        assert!(!text.contains("VERTEX_SE3") && !text.contains("EDGE_SE3"));
+        let toro = io::read(&path).unwrap();
+        assert!(toro.unknown.is_empty(), "{:?}", toro.unknown);
+        assert_eq!(g2o.vertices.len(), toro.vertices.len());
+        assert_eq!(g2o.edges.len(), toro.edges.len());
+        for (a, b) in g2o.vertices.iter().zip(&toro.vertices) {
+            assert_eq!(a.id, b.id);
+            let ((ta, ra), (tb, rb)) = (rotation_of(&a.pose), rotation_of(&b.pose));
+            assert_eq!(ta, tb, "{name}: vertex {}", a.id);
+            assert!((ra - rb).amax() < 1e-14, "{name}: vertex {}", a.id);
+        }
+        for (a, b) in g2o.edges.iter().zip(&toro.edges) {
+            assert_eq!((a.from, a.to), (b.from, b.to));
+            let ((ta, ra), (tb, rb)) = (rotation_of(&a.measurement), rotation_of(&b.measurement));
+            assert_eq!(ta, tb);
+            assert!((ra - rb).amax() < 1e-14);
+            let scale = a.information.amax();
+            assert!(
+                (&a.information - &b.information).amax() < 1e-12 * scale,
+                "{name}: edge {} -> {}: {} vs {}",
+                a.from,
+                a.to,
+                a.information,
+                b.information
+            );
+        }
+        // the same cost at the file's vertices, and the same optimum
+        let mut ga = FactorGraph::from_file(&g2o, Initialization::Vertices).unwrap();
+        let mut gb = FactorGraph::from_file(&toro, Initialization::Vertices).unwrap();
+        let (ca, cb) = (ga.cost().unwrap(), gb.cost().unwrap());
+        assert!((ca - cb).abs() <= 1e-9 * ca, "{name}: {ca} vs {cb}");
+        let ra = levenberg_marquardt(&mut ga, &LmParams::default()).unwrap();
+        let rb = levenberg_marquardt(&mut gb, &LmParams::default()).unwrap();
+        assert!(
+            (ra.final_cost - rb.final_cost).abs() <= 1e-9 * ra.final_cost,
+            "{name}: {} vs {}",
+            ra.final_cost,
+            rb.final_cost
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn toro_3d_information_weighs_the_roll_pitch_yaw_parameters() {
+    // Vertex 0 at the identity, vertex 1 at the measurement's parameters plus δ: to second order
+    // the cost is ½ δᵀ Ω_file δ when Ω_file is over (x, y, z, roll, pitch, yaw) and the angles
+    // are TORO's R = Rz(yaw) Ry(pitch) Rx(roll).
+    let p = Vector6::new(1.0, -2.0, 0.5, 0.4, -0.7, 2.5);
+    let a = Matrix6::from_fn(|r, c| ((r * 7 + c * 3) % 5) as f64 - 2.0);
+    let info =
+        a.transpose() * a + Matrix6::from_diagonal(&Vector6::new(1.0, 2.0, 3.0, 40.0, 50.0, 60.0));
+    let mut upper = String::new();
+    for r in 0..6 {
+        for c in r..6 {
+            upper.push_str(&format!(" {:?}", info[(r, c)]));
+        }
+    }
+    let line = |v: &Vector6<f64>| {
+        v.iter()
+            .map(|x| format!("{x:?}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    for (k, dir) in [
+        Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        Vector6::new(0.0, 0.0, 0.0, 0.0, 1.0, 0.0),
+        Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+        Vector6::new(0.3, -0.2, 0.5, 0.7, -0.4, 0.9),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let delta = dir * 1e-4;
+        let text = format!(
+            "VERTEX3 0 0 0 0 0 0 0\nVERTEX3 1 {}\nEDGE3 0 1 {}{upper}\nFIX 0\n",
+            line(&(p + delta)),
+            line(&p)
+        );
+        let file = io::parse(&text, "t.graph").unwrap();
+        let graph = FactorGraph::from_file(&file, Initialization::Vertices).unwrap();
+        let cost = graph.cost().unwrap();
+        let expected = 0.5 * (delta.transpose() * info * delta)[(0, 0)];
+        assert!(
+            (cost - expected).abs() < 1e-3 * expected,
+            "direction {k}: cost {cost} vs ½ δᵀΩδ = {expected}"
+        );
+    }
+}
+
+#[test]
+fn malformed_toro_3d_lines_are_errors_with_lines() {
+    let ok_vertex = "VERTEX3 0 0 0 0 0 0 0\nVERTEX3 1 1 0 0 0 0 0\n";
+    // the identity's 21 upper-triangular entries, row by row
+    let id: Vec<&str> = (0..6)
+        .flat_map(|r| (r..6).map(move |c| if r == c { "1" } else { "0" }))
+        .collect();
+    assert_eq!(id.len(), 21);
+    let all = id.join(" ");
+    let but_last = id[..20].join(" ");
+    let negative = format!("-1 {}", id[1..].join(" "));
+    let cases = [
+        ("VERTEX3 2 1 2 3 0.1 0.2".to_owned(), "yaw"),
+        ("VERTEX3 x 1 2 3 0.1 0.2 0.3".to_owned(), "id"),
+        ("VERTEX3 2 1 2 3 0.1 nan 0.3".to_owned(), "pitch"),
+        ("EDGE3 0 1 1 0 0 0 0 0 1 0 0".to_owned(), "I_14"),
+        (format!("EDGE3 0 1 1 0 0 0 0 0 {but_last} x"), "I_66"),
+        (format!("EDGE3 0 1 1 0 0 0 0 0 {but_last}"), "I_66"),
+        (
+            format!("EDGE3 0 1 1 0 0 0 1.5707963267948966 0 {all}"),
+            "pitch",
+        ),
+        (format!("EDGE3 0 1 1 0 0 0 0 0 {all} 7"), "end of line"),
+    ];
+    for (bad, field) in &cases {
+        let text = format!("{ok_vertex}{bad}\n");
+        let err = io::parse(&text, "m.graph").unwrap_err();
+        match &err {
+            GraphIoError::Parse { line, field: f, .. } => {
+                assert_eq!(*line, 3, "{bad}: {err}");
+                assert_eq!(f, field, "{bad}: {err}");
+            }
+            other => panic!("{bad}: expected a parse error, got {other}"),
+        }
+        assert!(err.to_string().starts_with("m.graph:3:"), "{err}");
+    }
+    // the same lines well formed are read
+    let good = io::parse(
+        &format!("{ok_vertex}EDGE3 0 1 1 0 0 0 0 0 {all}\n"),
+        "m.graph",
+    )
+    .unwrap();
+    assert_eq!(good.edges[0].information, nalgebra::DMatrix::identity(6, 6));
+    // an information matrix that is not positive definite names the line
+    let err = io::parse(
+        &format!("{ok_vertex}EDGE3 0 1 1 0 0 0 0 0 {negative}\n"),
+        "m.graph",
+    )
+    .unwrap_err();
+    assert!(
+        matches!(err, GraphIoError::Information { line: 3, .. }),
+        "{err}"
+    );
+    assert!(err.to_string().starts_with("m.graph:3:"), "{err}");
 }
