@@ -72,7 +72,7 @@ pub enum Command {
         /// Initialisation when the file has no vertices (or to override them).
         #[arg(long, value_parser = ["odometry", "chordal"])]
         init: Option<String>,
-        /// Where to write the optimised graph (`.g2o`, or TORO 2D for `.graph` / `.toro`).
+        /// Where to write the optimised graph (`.g2o`, or TORO 2D/3D for `.graph` / `.toro`).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Check global optimality with the SE-Sync dual certificate (of the SE-Sync problem

@@ -24,8 +24,8 @@ pub struct Args<'a> {
     pub init: Option<&'a str>,
     /// Check global optimality with the SE-Sync dual certificate.
     pub certify: bool,
-    /// Where to write the optimised graph; the extension picks the format (`.g2o`, or TORO 2D
-    /// for `.graph` / `.toro`).
+    /// Where to write the optimised graph; the extension picks the format (`.g2o`, or TORO
+    /// 2D/3D for `.graph` / `.toro`).
     pub out: Option<&'a Path>,
     /// Print the JSON report on stdout.
     pub json: bool,
