@@ -2,7 +2,12 @@
 //! every step and a pose fix every tenth, a window of 20 states, 10⁵ steps. Prints the mean
 //! time per step of the first 10³ steps and of every block of 10⁴ steps (so the start and the
 //! end of the run can be compared block by block), and the log-log slope between the first
-//! and the last block (0 when the cost per step does not grow with the run).
+//! and the last block (0 when the cost per step does not grow with the run). Besides the wall
+//! time of `step()`, each block reports the process's CPU time per step (user + system, from
+//! `/proc/self/stat` on Linux, in clock ticks of 10 ms: exact enough over 10⁴ steps), which a
+//! machine loaded by other work inflates far less than the wall time, and the mean number of
+//! Levenberg-Marquardt iterations per step. Each new state is initialised from the smoother's
+//! estimate of the previous state composed with the odometry, as a front-end would.
 //!
 //! `cargo run --release -p estimate-graph --example fixed_lag_flat [-- STEPS]`
 
@@ -15,6 +20,17 @@ use nalgebra::{DMatrix, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
+
+/// The process's CPU time (user + system) in seconds, where `/proc/self/stat` exists.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // fields after the parenthesised command name; utime and stime are fields 14 and 15
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // USER_HZ is 100 on every mainstream Linux configuration
+    Some(ticks / 100.0)
+}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let steps: usize = match std::env::args().nth(1) {
@@ -34,10 +50,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     })?;
     let x = |i: usize| Key::new('x', i as u64);
     let mut truth = SE2::identity();
-    let mut guess = SE2::identity();
     smoother.add(
         0.0,
-        SensorOutput::new().with_initial(x(0), Box::new(Erased(guess))),
+        SensorOutput::new().with_initial(x(0), Box::new(Erased(SE2::identity()))),
     )?;
     smoother.fix(x(0));
     // block ends: 10³, then every 10⁴ steps
@@ -48,12 +63,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut results = Vec::new();
     let mut max_factors = 0;
     let start = Instant::now();
+    let mut block_cpu = cpu_seconds();
+    let mut block_iterations = 0;
     for k in 1..=steps {
         let u = SE2::exp(&Vector3::new(0.5, 0.0, 0.1 * (k as f64 * 0.01).sin()));
         truth = truth.compose(&u);
         let noise = Vector3::from_fn(|i, _| sigma[i] * rng.sample::<f64, _>(StandardNormal));
         let z = u.compose(&SE2::exp(&noise));
-        guess = guess.compose(&z);
+        // predict the new state from the latest estimate of the previous one, as a front-end
+        // does (dead reckoning from the start would drift without bound, and the solver's
+        // work per step with it)
+        let guess = smoother.estimate().get::<SE2, 3>(x(k - 1))?.compose(&z);
         let mut out = SensorOutput::new()
             .with_factor(BetweenSE2::new(x(k - 1), x(k), z, &info)?)
             .with_initial(x(k), Box::new(Erased(guess)));
@@ -78,28 +98,43 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         let block = checkpoint - block_start;
         block_seconds += report.seconds;
+        block_iterations += report.optimize.as_ref().map_or(0, |r| r.iterations);
         if k == checkpoint {
             let newest = smoother.newest().ok_or("empty window")?.1;
             let est = smoother.estimate().get::<SE2, 3>(newest)?;
             let err = (est.translation() - truth.translation()).norm();
-            results.push((k, block_seconds / block as f64, err));
+            let cpu = cpu_seconds();
+            let cpu_per_step = block_cpu.zip(cpu).map(|(a, b)| (b - a) / block as f64);
+            results.push((k, block_seconds / block as f64, cpu_per_step));
+            let cpu_text = cpu_per_step.map_or_else(String::new, |c| {
+                format!(", CPU {:8.1} µs per step", 1e6 * c)
+            });
+            block_cpu = cpu;
             println!(
-                "steps {:>6}..{k:<6}: {:8.1} µs per step (mean of {block} steps), newest-state \
-                 position error {err:.3} m, {} factors in the window",
+                "steps {:>6}..{k:<6}: {:8.1} µs per step (mean of {block} steps){cpu_text}, \
+                 {:.2} LM iterations per step, newest-state position error {err:.3} m, {} factors \
+                 in the window",
                 block_start + 1,
                 1e6 * block_seconds / block as f64,
+                block_iterations as f64 / block as f64,
                 smoother.graph().factors.len()
             );
+            block_iterations = 0;
             block_seconds = 0.0;
         }
     }
     if let (Some(first), Some(last)) = (results.first(), results.last()) {
         if last.0 > first.0 {
-            let slope = (last.1 / first.1).ln() / (last.0 as f64 / first.0 as f64).ln();
+            let span = (last.0 as f64 / first.0 as f64).ln();
+            let slope = (last.1 / first.1).ln() / span;
+            let cpu_slope = match (first.2, last.2) {
+                (Some(a), Some(b)) if a > 0.0 => format!(", CPU time {:+.3}", (b / a).ln() / span),
+                _ => String::new(),
+            };
             println!(
-                "log-log slope of time per step from {} to {} steps: {slope:+.3} \
-                 (0 = flat, 1 = linear growth); at most {max_factors} factors in the window; \
-                 total {:.1} s",
+                "log-log slope of time per step from {} to {} steps: wall time {slope:+.3}\
+                 {cpu_slope} (0 = flat, 1 = linear growth); at most {max_factors} factors in the \
+                 window; total {:.1} s",
                 first.0,
                 last.0,
                 start.elapsed().as_secs_f64()

@@ -285,6 +285,17 @@ impl NormalEquations {
     /// If `factor` is out of range or the slices do not match the dimensions given at
     /// construction (a programming error of the caller, never of user data).
     pub fn add_factor(&mut self, factor: usize, residual: &[f64], jacobians: &[&[f64]]) {
+        // the pose-graph cases — square Jacobians of SE(2) or SE(3) blocks — with loop bounds
+        // known at compile time, which the compiler unrolls and vectorises
+        match residual.len() {
+            3 if self.all_dims(factor, 3) => {
+                return self.add_factor_square::<3>(factor, residual, jacobians);
+            }
+            6 if self.all_dims(factor, 6) => {
+                return self.add_factor_square::<6>(factor, residual, jacobians);
+            }
+            _ => {}
+        }
         let m = residual.len();
         let vars = &self.factor_vars[factor];
         let blocks = &self.factor_blocks[factor];
@@ -318,6 +329,52 @@ impl NormalEquations {
         }
     }
 
+    /// Whether every free variable of `factor` has dimension `d`.
+    fn all_dims(&self, factor: usize, d: usize) -> bool {
+        self.factor_vars[factor]
+            .iter()
+            .all(|&a| a == NONE || self.dims[a] == d)
+    }
+
+    /// [`add_factor`](Self::add_factor) for an `N`-dimensional residual and `N × N` Jacobians.
+    fn add_factor_square<const N: usize>(
+        &mut self,
+        factor: usize,
+        residual: &[f64],
+        jacobians: &[&[f64]],
+    ) {
+        let Ok(b) = <&[f64; N]>::try_from(residual) else {
+            return;
+        };
+        let vars = &self.factor_vars[factor];
+        let blocks = &self.factor_blocks[factor];
+        let k = vars.len();
+        for (p, &a) in vars.iter().enumerate() {
+            if a == NONE {
+                continue;
+            }
+            let jp = columns::<N>(jacobians[p]);
+            let g = &mut self.gradient[self.offsets[a]..self.offsets[a] + N];
+            for (gc, col) in g.iter_mut().zip(&jp) {
+                *gc += dot_n(col, b);
+            }
+            for (q, &bq) in vars.iter().enumerate() {
+                let base = blocks[p * k + q];
+                if bq == NONE || base == NONE {
+                    continue;
+                }
+                let jq = columns::<N>(jacobians[q]);
+                let len = self.panel_len[bq];
+                for (c, colq) in jq.iter().enumerate() {
+                    let dst = &mut self.values[base + c * len..base + c * len + N];
+                    for (d, colp) in dst.iter_mut().zip(&jp) {
+                        *d += dot_n(colp, colq);
+                    }
+                }
+            }
+        }
+    }
+
     /// The variable dimension of `index`.
     #[must_use]
     pub fn variable_dim(&self, index: usize) -> usize {
@@ -329,6 +386,24 @@ impl NormalEquations {
     pub fn panel(&self, j: usize) -> (usize, usize) {
         (self.panel_base[j], self.panel_len[j])
     }
+}
+
+/// The `N` columns of a column-major `N × N` matrix (zeros if the slice is too short, which
+/// the callers' dimension checks rule out).
+#[inline]
+fn columns<const N: usize>(m: &[f64]) -> [[f64; N]; N] {
+    let mut out = [[0.0; N]; N];
+    for (c, col) in out.iter_mut().enumerate() {
+        if let Some(src) = m.get(c * N..(c + 1) * N) {
+            col.copy_from_slice(src);
+        }
+    }
+    out
+}
+
+#[inline]
+fn dot_n<const N: usize>(a: &[f64; N], b: &[f64; N]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 #[inline]

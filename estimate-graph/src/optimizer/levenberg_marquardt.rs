@@ -8,6 +8,14 @@
 //! (Nielsen 1999, "Damping parameter in Marquardt's method", IMM-REP-1999-05; Madsen, Nielsen &
 //! Tingleff 2004, "Methods for non-linear least squares problems", Algorithm 3.16). A damped
 //! matrix that is not positive definite counts as a rejected step.
+//!
+//! Stopping: an accepted step whose relative decrease is below
+//! [`LmParams::relative_cost_tolerance`], a step below [`LmParams::step_tolerance`], or — before
+//! a step is tried, while `λ ≤ λ₀` — a *predicted* decrease `½ δᵀ(λDδ − g)` below the same
+//! relative tolerance ([`TerminationReason::PredictedDecrease`]): the model says the remaining
+//! decrease is below the tolerance, so the step is not evaluated (one cost evaluation saved at
+//! convergence; and no run of rejected steps when the cost has reached its rounding floor, where
+//! actual decreases are noise).
 
 use std::time::Instant;
 
@@ -80,9 +88,25 @@ pub fn levenberg_marquardt(
                     };
                     break;
                 }
+                let predicted = problem.predicted_decrease(lambda, params.damping);
+                // With λ ≤ λ₀ the damped model's decrease is close to the undamped one, which
+                // estimates how far the cost is above the local minimum: when even that is below
+                // the relative tolerance, the step could not pass the relative-decrease test.
+                // Stopping here saves trying it — and, at the rounding floor of the cost, the
+                // chain of rejected steps with growing λ that would follow.
+                if lambda <= params.initial_lambda
+                    && predicted.is_finite()
+                    && predicted <= params.relative_cost_tolerance * cost
+                {
+                    steps.push(info);
+                    termination = TerminationReason::PredictedDecrease {
+                        measured: predicted / cost.max(f64::MIN_POSITIVE),
+                        threshold: params.relative_cost_tolerance,
+                    };
+                    break;
+                }
                 trial.clone_from(&graph.values);
                 problem.retract(&mut trial)?;
-                let predicted = problem.predicted_decrease(lambda, params.damping);
                 let new_cost = graph.cost_at(&trial).unwrap_or(f64::INFINITY);
                 let rho = (cost - new_cost) / predicted;
                 info.gain_ratio = rho;

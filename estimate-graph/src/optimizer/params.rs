@@ -60,7 +60,7 @@ pub struct LmParams {
     /// `λ ← λ · max(lambda_decrease, 1 − (2ϱ − 1)³)`. Nielsen's own value is `1/3`; the default
     /// `0.1` matches GTSAM's `lambdaFactor = 10` for steps the model predicts well (`ϱ ≈ 1`),
     /// which halves the iterations on problems whose Hessian has eigenvalues near `λ₀`
-    /// (parking-garage: 12 → 7).
+    /// (parking-garage: 12 → 8).
     pub lambda_decrease: f64,
     /// `H + λI` or `H + λ diag(H)`.
     pub damping: Damping,

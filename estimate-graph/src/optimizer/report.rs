@@ -14,6 +14,16 @@ pub enum TerminationReason {
         /// The tolerance.
         threshold: f64,
     },
+    /// The decrease the quadratic model predicts for the next step is below `threshold`
+    /// relative to the cost (converged; Levenberg-Marquardt with a damping no larger than its
+    /// initial one): even the model's best step would not pass the relative-decrease test, so it
+    /// is not tried.
+    PredictedDecrease {
+        /// `(L(0) − L(δ)) / F`.
+        measured: f64,
+        /// The tolerance (the relative cost tolerance).
+        threshold: f64,
+    },
     /// The cost fell below `threshold` (converged).
     AbsoluteCost {
         /// The cost.
@@ -74,6 +84,7 @@ impl TerminationReason {
         matches!(
             self,
             TerminationReason::RelativeCostDecrease { .. }
+                | TerminationReason::PredictedDecrease { .. }
                 | TerminationReason::AbsoluteCost { .. }
                 | TerminationReason::StepNorm { .. }
                 | TerminationReason::GradientNorm { .. }
