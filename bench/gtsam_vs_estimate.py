@@ -108,15 +108,15 @@ def main():
     args = ap.parse_args()
     files = args.files or [os.path.join(ROOT, "data", "g2o", f"{d}.g2o") for d in DATASETS]
     binary = estimate_binary()
-    print(f"{'dataset':>15} | {'estimate s':>10} {'iters':>5} {'cost':>14} | "
-          f"{'GTSAM s':>8} {'iters':>5} {'cost':>14} | {'ratio':>6}")
+    print(f"{'dataset':>15} | {'estimate ms':>11} {'iters':>5} {'cost':>14} | "
+          f"{'GTSAM ms':>9} {'iters':>5} {'cost':>14} | {'ratio':>6}")
     print("-" * 96)
     for path in files:
         name = os.path.splitext(os.path.basename(path))[0]
         et, ec, ei = estimate_run(binary, path, args.repeat)
         gt, gc, gi = gtsam_run(path, args.repeat)
-        print(f"{name:>15} | {et:10.4f} {ei:5d} {ec:14.7f} | {gt:8.4f} {gi:5d} {gc:14.7f} | "
-              f"{et / gt:6.2f}")
+        print(f"{name:>15} | {1e3 * et:11.3f} {ei:5d} {ec:14.7f} | {1e3 * gt:9.3f} {gi:5d} "
+              f"{gc:14.7f} | {et / gt:6.2f}")
         sys.stdout.flush()
 
 
