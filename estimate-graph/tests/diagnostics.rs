@@ -1,5 +1,6 @@
 //! Diagnosable failures and the gradient stopping rule: non-finite residuals name their factor,
-//! LM stops on `‖g‖∞`, and robust kernels are attached from [`OptimizeOptions`].
+//! LM stops on `‖g‖∞` and on the predicted decrease, and robust kernels are attached from
+//! [`OptimizeOptions`].
 #![allow(clippy::unwrap_used)]
 
 use estimate_core::{FactorError, Key};
@@ -121,4 +122,39 @@ fn optimize_file_attaches_the_robust_kernel() {
         "intel with Huber(1.345) on {robust} loop closures: cost {:.6}",
         out.report.final_cost
     );
+}
+
+#[test]
+fn lm_restarted_at_its_minimum_stops_on_the_predicted_decrease_without_trying_steps() {
+    // a loop with inconsistent measurements: a non-zero-residual minimum
+    let mut graph = FactorGraph::from_file(
+        &estimate_graph::io::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../data/g2o/tinyGrid3D.g2o"
+        ))
+        .unwrap(),
+        estimate_graph::Initialization::Vertices,
+    )
+    .unwrap();
+    let first = levenberg_marquardt(&mut graph, &LmParams::default()).unwrap();
+    assert!(first.converged, "{:?}", first.termination);
+    // from the minimum the model predicts no decrease above the tolerance: one linearisation and
+    // solve, no step tried (before this rule, LM tried steps whose actual decrease is rounding
+    // noise, rejecting them with growing damping)
+    let again = levenberg_marquardt(&mut graph, &LmParams::default()).unwrap();
+    assert!(
+        matches!(again.termination, TerminationReason::PredictedDecrease { measured, threshold }
+            if measured <= threshold),
+        "{:?}",
+        again.termination
+    );
+    assert_eq!(again.iterations, 1, "{:?}", again.steps);
+    assert!(!again.steps[0].accepted);
+    assert_eq!(again.final_cost, first.final_cost);
+    // and the first run ended the same way, at the reference cost of data/g2o/README.md
+    assert!(matches!(
+        first.termination,
+        TerminationReason::PredictedDecrease { .. }
+    ));
+    assert!((first.final_cost - 9.31390943).abs() < 1e-6 * 9.31390943);
 }
