@@ -15,14 +15,15 @@
 //! **3D conventions**, from TORO's source (`posegraph3.cpp`, `TreePoseGraph3::load` / `save`, and
 //! `transformation3.hxx`): the angles give `R = Rz(yaw) · Ry(pitch) · Rx(roll)` (TORO's
 //! `Quaternion(phi, theta, psi)` builds exactly this matrix; `toAngles` inverts it with
-//! `roll = atan2(r₂₁, r₂₂)`, `pitch = atan2(−r₂₀, √(r₂₁² + r₂₂²))`, `yaw = atan2(r₁₀, r₀₀)`, as
-//! nalgebra's `euler_angles` does); the information entries are read as `m[i][j]` for
-//! `0 ≤ i ≤ j < 6` over the file's parameters `p = (x, y, z, roll, pitch, yaw)`. That matrix
-//! weighs errors of the *parameters*, not of the project's tangent `ξ = (ρ, φ)` of the residual
-//! `r = Log(Z⁻¹ Xi⁻¹ Xj)`, so it is carried over by the Jacobian of the parameterisation, as g2o's
-//! `EdgeSE3Euler` (its reader of `EDGE3`) does: with `Z · Exp(ξ)` the perturbed measurement,
-//! `δp = M ξ` to first order where `M = diag(R, E⁻¹)` — the translation moves by `R ρ`, and the
-//! Euler rates map to the body angular velocity by
+//! `roll = atan2(r₂₁, r₂₂)`, `pitch = atan2(−r₂₀, √(r₂₁² + r₂₂²))`, `yaw = atan2(r₁₀, r₀₀)`,
+//! the angles nalgebra's `euler_angles` returns, computing the pitch with an arcsine); the
+//! information entries are read as `m[i][j]` for `0 ≤ i ≤ j < 6` over the file's parameters
+//! `p = (x, y, z, roll, pitch, yaw)`. That matrix weighs errors of the *parameters*, not of the
+//! project's tangent `ξ = (ρ, φ)` of the residual `r = Log(Z⁻¹ Xi⁻¹ Xj)`, so it is carried over
+//! by the Jacobian of the parameterisation, as g2o's `EdgeSE3Euler` (its reader of `EDGE3`) does:
+//! with `Z · Exp(ξ)` the perturbed measurement, `δp = M ξ` to first order where
+//! `M = diag(R, E⁻¹)` — the translation moves by `R ρ`, and the Euler rates map to the body
+//! angular velocity by
 //!
 //! ```text
 //!     E(roll, pitch) = [1    0        −sin p      ]      φ = E · (δroll, δpitch, δyaw)
