@@ -3,6 +3,9 @@
 //! nalgebra EKF (`Matrix3`) of the same model and the same equations (prediction
 //! `P ← Ad(Z⁻¹) P Ad(Z⁻¹)ᵀ + Q`, Joseph-form update, χ² gate, covariance reset `J_r(δ)`).
 //!
+//! After criterion's report the generic/hand-written ratio is printed from interleaved rounds of
+//! both (so both see the same machine load).
+//!
 //! `cargo bench -p estimate-fusion --bench ekf_step -- --warm-up-time 1 --measurement-time 3`
 #![allow(missing_docs, clippy::unwrap_used)]
 
@@ -15,6 +18,7 @@ use estimate_manifold::{LieGroup, SE2};
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
 use se2_gnss::{GNSS_SIGMA, INITIAL_SIGMA, ODO_SIGMA, fix, odometry};
 use std::hint::black_box;
+use std::time::{Duration, Instant};
 
 /// The hand-written filter.
 #[derive(Clone, Copy)]
@@ -65,18 +69,35 @@ fn bench(c: &mut Criterion) {
     let q = Matrix3::from_diagonal(&Vector3::from_iterator(ODO_SIGMA.iter().map(|s| s * s)));
     let r = Matrix2::identity() * GNSS_SIGMA * GNSS_SIGMA;
     let gate = estimate_core::metrics::chi2::chi2_quantile(2.0, 0.99);
-    group.bench_function("hand_written_matrix3", |b| {
+    let hand_written = |iters: u64| {
         let mut f = Fixed {
             x: SE2::identity(),
             p: Matrix3::from_diagonal(&Vector3::from_iterator(INITIAL_SIGMA.iter().map(|s| s * s))),
         };
-        b.iter(|| {
+        let start = Instant::now();
+        for _ in 0..iters {
             let z = f.x.compose(&odometry()).translation() + fix() - Vector2::new(0.1, 0.0);
             f.step(black_box(&odometry()), &q, &z, &r, gate);
             black_box(&f);
-        });
+        }
+        start.elapsed()
+    };
+    group.bench_function("hand_written_matrix3", |b| {
+        b.iter_custom(hand_written);
     });
     group.finish();
+    // The ratio from interleaved rounds (each 5000 steps).
+    let (mut t_generic, mut t_fixed) = (Duration::ZERO, Duration::ZERO);
+    for _ in 0..20 {
+        t_generic += se2_gnss::timed(5000, &|| Ekf::new(&config).unwrap());
+        t_fixed += hand_written(5000);
+    }
+    println!(
+        "ekf_step_se2_gnss: generic {:.3} µs/step, hand-written {:.3} µs/step, ratio {:.2} (20 interleaved rounds of 5000 steps)",
+        t_generic.as_secs_f64() / 100_000.0 * 1e6,
+        t_fixed.as_secs_f64() / 100_000.0 * 1e6,
+        t_generic.as_secs_f64() / t_fixed.as_secs_f64()
+    );
 }
 
 criterion_group!(benches, bench);
