@@ -351,8 +351,7 @@ impl Ekf {
         let dropped = |k: Key| is_state(k) && dropped(k);
         let mut any = false;
         for s in self.layout.slots().iter().filter(|s| dropped(s.key)) {
-            self.marginals
-                .insert(s.key, self.cov.view((s.offset, s.offset), (s.dim, s.dim)));
+            self.marginals.insert(s.key, &self.cov, s.offset, s.dim);
             any = true;
         }
         if !any {
@@ -402,6 +401,10 @@ impl Ekf {
         m.insert("nis".into(), Value::Object(self.nis.to_json()));
         if !self.settings.augment.is_empty() {
             m.insert("augmented".into(), Value::Object(self.augmented()));
+            m.insert(
+                "augmented_unused".into(),
+                self.warn_unused_augmented().into(),
+            );
         }
     }
 }

@@ -6,7 +6,7 @@
 
 use estimate_core::metrics::nees::nees_bounds;
 use estimate_core::{
-    BinaryFactor, ConfigFormat, Diagonal, Estimator, SensorOutput, Timeline, parse_config,
+    BinaryFactor, ConfigFormat, Diagonal, Estimator, Key, SensorOutput, Timeline, parse_config,
 };
 use estimate_fusion::ekf::augmented_key;
 use estimate_fusion::{Ekf, EkfConfig};
@@ -263,4 +263,101 @@ fn bad_augment_declarations_are_named() {
         .err()
         .unwrap();
     assert!(err.to_string().contains("dim = 1"), "{err}");
+}
+
+#[test]
+fn a_declared_state_no_sensor_uses_is_reported() {
+    let config: EkfConfig = parse_config(
+        "initial_sigma = [0.1]\naugment = [\n  { name = \"used\", dim = 1, prior = [1.0], sigma = [0.1] },\n  { name = \"unused\", dim = 2, prior = [0.0, 0.0], sigma = [0.5] },\n]",
+        ConfigFormat::Toml,
+        "t.toml",
+    )
+    .unwrap();
+    let mut ekf = Ekf::new(&config).unwrap();
+    assert_eq!(ekf.unused_augmented(), ["used", "unused"]);
+    // A sensor mentions only `used` (its initial guess), next to the first pose.
+    ekf.add(
+        0.0,
+        SensorOutput::new()
+            .with_initial(Key::new('x', 0), Box::new(Erased(SE2::identity())))
+            .with_initial(augmented_key("used"), Box::new(Erased(Rn::<1>::default()))),
+    )
+    .unwrap();
+    assert_eq!(ekf.unused_augmented(), ["unused"]);
+    let estimate = ekf.finish(&Timeline::new()).unwrap();
+    assert_eq!(
+        estimate.metrics["augmented_unused"],
+        serde_json::json!(["unused"])
+    );
+    // The used state is estimated and reported; the unused one is not.
+    assert!(estimate.metrics["augmented"].get("used").is_some());
+    assert!(estimate.metrics["augmented"].get("unused").is_none());
+}
+
+#[test]
+fn a_random_walk_state_diffuses_by_its_rate_times_the_interval() {
+    // Two augmented states no measurement informs: `walk` with a 0.2 /√s random walk, `fixed`
+    // constant. Poses at t = 0, 1, 3 s predicted by odometry.
+    let config: EkfConfig = parse_config(
+        "initial_sigma = [0.1]\naugment = [\n  { name = \"walk\", dim = 2, prior = [0.0, 0.0], sigma = [0.1], random_walk = [0.2, 0.3] },\n  { name = \"fixed\", dim = 1, prior = [1.0], sigma = [0.1] },\n]",
+        ConfigFormat::Toml,
+        "t.toml",
+    )
+    .unwrap();
+    for unscented in [false, true] {
+        let mut ekf = if unscented {
+            Ekf::unscented(&config).unwrap()
+        } else {
+            Ekf::new(&config).unwrap()
+        };
+        ekf.add(
+            0.0,
+            SensorOutput::new()
+                .with_initial(Key::new('x', 0), Box::new(Erased(SE2::identity())))
+                .with_initial(augmented_key("walk"), Box::new(Erased(Rn::<2>::default())))
+                .with_initial(augmented_key("fixed"), Box::new(Erased(Rn::<1>::default()))),
+        )
+        .unwrap();
+        for (k, t) in [(1u64, 1.0), (2, 3.0)] {
+            let odometry = BinaryFactor::new(
+                estimate_core::BetweenResidual::new(SE2::new(1.0, 0.0, 0.0)),
+                Key::new('x', k - 1),
+                Key::new('x', k),
+                Box::new(Diagonal::from_sigmas(&[0.05, 0.05, 0.01]).unwrap()),
+            )
+            .unwrap();
+            ekf.add(
+                t,
+                SensorOutput::new().with_factor(odometry).with_initial(
+                    Key::new('x', k),
+                    Box::new(Erased(SE2::new(k as f64, 0.0, 0.0))),
+                ),
+            )
+            .unwrap();
+        }
+        let walk = ekf.marginal(augmented_key("walk")).unwrap();
+        let fixed = ekf.marginal(augmented_key("fixed")).unwrap();
+        // 3 s of random walk on the 0.1² prior.
+        let expected = [0.01 + 0.04 * 3.0, 0.01 + 0.09 * 3.0];
+        for i in 0..2 {
+            assert!(
+                (walk[(i, i)] - expected[i]).abs() < 1e-9,
+                "unscented {unscented}: walk variance {} (expected {})",
+                walk[(i, i)],
+                expected[i]
+            );
+        }
+        assert!((fixed[(0, 0)] - 0.01).abs() < 1e-12, "{fixed}");
+    }
+    // A bad rate is named.
+    let config: EkfConfig = parse_config(
+        "augment = [{ name = \"s\", dim = 1, prior = [1.0], sigma = [0.1], random_walk = [-0.1] }]",
+        ConfigFormat::Toml,
+        "t.toml",
+    )
+    .unwrap();
+    assert_eq!(
+        config.settings().err().unwrap().field,
+        "augment[0].random_walk"
+    );
 }

@@ -7,6 +7,7 @@
 //! augment = [
 //!   { name = "odom_scale", dim = 1, prior = [1.0], sigma = [0.05] },
 //!   { name = "gnss_lever_arm", dim = 2, prior = [0.0, 0.0], sigma = [0.5] },
+//!   { name = "imu_yaw_offset", dim = 1, prior = [0.0], sigma = [3.14], random_walk = [0.01] },
 //! ]
 //! ```
 //!
@@ -22,8 +23,21 @@
 //! prediction of that `add`, so a factor over a new state and the augmented one is a
 //! prediction. It stays in the filter for the whole run
 //! (augmented states are not `x*` states, so they are never marginalised), correlated with
-//! the pose through every update; a constant state has no process noise. The final values and
+//! the pose through every update. A state is constant (no process noise) unless it declares
+//! `random_walk = [σ…]`: then every prediction of a new state, `Δt` seconds after the previous
+//! one, adds `σ² Δt` to each component's variance (a random walk `a_{k+1} = a_k + w_k`,
+//! `w_k ~ N(0, diag(σ²) Δt)`; Groves 2013, *Principles of GNSS, Inertial, and Multisensor
+//! Integrated Navigation Systems*, §14.2.6, the sensor-error states of a navigation filter), so a
+//! slowly wandering bias is tracked instead of frozen. The final values and
 //! standard deviations are reported by name in the metrics (`augmented`).
+//!
+//! A declared state that no factor or initial guess ever mentions (no sensor uses it: a typo in
+//! a sensor's state name, a sensor left out of the pipeline) would otherwise pass unnoticed,
+//! its prior reported nowhere. [`Ekf::unused_augmented`] lists such states; `finish` warns on
+//! stderr for each and reports them in the `augmented_unused` metric (an empty list when every
+//! declared state was used). It is a warning, not an error: the estimate of the states that
+//! were used is valid, and whether a sensor mentions a state is only known at the end of the
+//! run (a sensor may first use it late).
 
 use estimate_core::{EstimatorError, Factor, Key};
 use estimate_manifold::{DynManifold, Erased, Rn};
@@ -71,6 +85,11 @@ pub struct AugmentConfig {
     pub prior: Vec<f64>,
     /// The prior standard deviations (`dim` values, or one for every component).
     pub sigma: Vec<f64>,
+    /// Random-walk process noise: how far the state drifts, as a standard deviation per
+    /// √second (`dim` values, or one for every component; the variance grows by `σ²` per
+    /// second). Absent: a constant state.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub random_walk: Option<Vec<f64>>,
 }
 
 /// A validated augmented state.
@@ -84,6 +103,9 @@ pub struct AugmentedState {
     pub prior: Vec<f64>,
     /// The prior standard deviations (one per component).
     pub sigma: Vec<f64>,
+    /// The random walk's variance rate per component (`σ²` per second); empty for a constant
+    /// state.
+    pub random_walk: Vec<f64>,
 }
 
 /// Validates the `augment` list: names unique and non-empty, `dim` in 1..=9, `prior` of `dim`
@@ -131,11 +153,33 @@ pub fn validate(list: &[AugmentConfig]) -> Result<Vec<AugmentedState>, SettingEr
                 ),
             ));
         }
+        let random_walk = match &a.random_walk {
+            None => Vec::new(),
+            Some(w) => {
+                let w = match w.len() {
+                    1 => vec![w[0]; a.dim],
+                    l if l == a.dim => w.clone(),
+                    _ => Vec::new(),
+                };
+                if w.is_empty() || !w.iter().all(|s| s.is_finite() && *s >= 0.0) {
+                    return Err(err(
+                        "random_walk",
+                        format!(
+                            "{} (or 1) non-negative finite standard deviations per √s, not {:?}",
+                            a.dim,
+                            a.random_walk.as_deref().unwrap_or_default()
+                        ),
+                    ));
+                }
+                w.iter().map(|s| s * s).collect()
+            }
+        };
         out.push(AugmentedState {
             name: a.name.clone(),
             key,
             prior: a.prior.clone(),
             sigma,
+            random_walk,
         });
     }
     Ok(out)
@@ -232,6 +276,72 @@ impl Ekf {
             self.mark_known(a.key, stamp);
         }
         Ok(())
+    }
+
+    /// The random walk of the augmented states over the `dt` seconds to a new state: adds
+    /// `σ² dt` to the variance of each component of every declared state with a `random_walk`
+    /// that is in the filter and was introduced before `stamp`.
+    pub(super) fn diffuse_augmented(&mut self, stamp: f64, dt: f64) {
+        if dt.is_nan() || dt <= 0.0 {
+            return;
+        }
+        for a in &self.settings.augment {
+            if a.random_walk.is_empty()
+                || self.known.get(&a.key).is_none_or(|&since| since >= stamp)
+            {
+                continue;
+            }
+            let Some(slot) = self.layout.find(a.key) else {
+                continue;
+            };
+            for (i, q) in a.random_walk.iter().enumerate().take(slot.dim) {
+                self.cov[(slot.offset + i, slot.offset + i)] += q * dt;
+            }
+        }
+    }
+
+    /// The names of the declared augmented states that no factor or initial guess has mentioned
+    /// (none entered the filter), in declaration order.
+    ///
+    /// ```
+    /// use estimate_fusion::{Ekf, EkfConfig};
+    /// use estimate_fusion::ekf::AugmentConfig;
+    ///
+    /// let config = EkfConfig {
+    ///     augment: vec![AugmentConfig {
+    ///         name: "odom_scale".into(),
+    ///         dim: 1,
+    ///         prior: vec![1.0],
+    ///         sigma: vec![0.05],
+    ///         random_walk: None,
+    ///     }],
+    ///     ..EkfConfig::default()
+    /// };
+    /// let ekf = Ekf::new(&config)?;
+    /// assert_eq!(ekf.unused_augmented(), ["odom_scale"]);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    #[must_use]
+    pub fn unused_augmented(&self) -> Vec<&str> {
+        self.settings
+            .augment
+            .iter()
+            .filter(|a| !self.known.contains_key(&a.key))
+            .map(|a| a.name.as_str())
+            .collect()
+    }
+
+    /// Warns on stderr for every declared augmented state no sensor used, and returns their
+    /// names for the `augmented_unused` metric.
+    pub(super) fn warn_unused_augmented(&self) -> Vec<String> {
+        let unused = self.unused_augmented();
+        for name in &unused {
+            eprintln!(
+                "{}: warning: augmented state `{name}` is declared in `augment` but no factor used                  it (no sensor refers to it by this name); it was not estimated",
+                self.kind()
+            );
+        }
+        unused.into_iter().map(str::to_owned).collect()
     }
 
     /// The declared augmented states' current values and standard deviations, by name

@@ -27,8 +27,8 @@ use crate::sigma_points::{SigmaPointConfig, SigmaPoints};
 /// # Robust update per factor name (Student-t variational reweighting, see `robust_update`):
 /// robust_update = { gnss_position = { student_t = { dof = 4.0 } } }
 /// # Augmented states (see `augment`): estimated vector states with their prior, referred to
-/// # by name from the sensors.
-/// augment = [{ name = "odom_scale", dim = 1, prior = [1.0], sigma = [0.05] }]
+/// # by name from the sensors; `random_walk` (σ per √s) makes one drift instead of constant.
+/// augment = [{ name = "odom_scale", dim = 1, prior = [1.0], sigma = [0.05], random_walk = [0.001] }]
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

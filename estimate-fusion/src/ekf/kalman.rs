@@ -95,6 +95,87 @@ fn gain_fixed<const N: usize, const M: usize>(
     Some(d2)
 }
 
+/// One plain Kalman update in a single pass: the gain and `d²` of [`gain_into`], the step
+/// `δ = −K ν` and the Joseph form of [`joseph_into`] (Bakirci et al., eq. 32), written into `k`,
+/// `delta` and `joseph` (their storage reused when the shapes repeat; on the fixed-size paths
+/// nothing is allocated and `P`, `H`, `R` are read once). Returns `d²`, or `None` (outputs
+/// unspecified) when `S` is not positive definite.
+///
+/// ```
+/// use estimate_fusion::ekf::kalman::{gain, joseph, update_into};
+/// use nalgebra::{DMatrix, DVector};
+/// let p = DMatrix::from_row_slice(2, 2, &[2.0, 0.3, 0.3, 1.0]);
+/// let h = DMatrix::from_row_slice(1, 2, &[1.0, 0.5]);
+/// let r = DMatrix::from_element(1, 1, 0.25);
+/// let nu = DVector::from_element(1, 0.7);
+/// let (mut k, mut delta, mut out) = (DMatrix::zeros(0, 0), DVector::zeros(0), DMatrix::zeros(0, 0));
+/// let d2 = update_into(&p, &h, &r, &nu, &mut k, &mut delta, &mut out).unwrap();
+/// let (d2_ref, k_ref) = gain(&p, &h, &r, &nu).unwrap();
+/// assert!((d2 - d2_ref).abs() < 1e-12 && (&k - &k_ref).amax() < 1e-12);
+/// assert!((delta + &k_ref * &nu).amax() < 1e-12);
+/// assert!((out - joseph(&p, &k_ref, &h, &r)).amax() < 1e-12);
+/// ```
+pub fn update_into(
+    p: &DMatrix<f64>,
+    h: &DMatrix<f64>,
+    rcov: &DMatrix<f64>,
+    nu: &DVector<f64>,
+    k: &mut DMatrix<f64>,
+    delta: &mut DVector<f64>,
+    joseph: &mut DMatrix<f64>,
+) -> Option<f64> {
+    macro_rules! dispatch {
+        ($(($n:literal, $m:literal)),*) => {
+            match (p.nrows(), h.nrows()) {
+                $(($n, $m) => return update_fixed::<$n, $m>(p, h, rcov, nu, k, delta, joseph),)*
+                _ => {}
+            }
+        };
+    }
+    with_fixed_sizes!(dispatch);
+    let d2 = gain_into(p, h, rcov, nu, k)?;
+    if delta.len() == k.nrows() {
+        delta.gemv(-1.0, k, nu, 0.0);
+    } else {
+        *delta = -(&*k * nu);
+    }
+    joseph_into(p, k, h, rcov, joseph);
+    Some(d2)
+}
+
+fn update_fixed<const N: usize, const M: usize>(
+    p: &DMatrix<f64>,
+    h: &DMatrix<f64>,
+    rcov: &DMatrix<f64>,
+    nu: &DVector<f64>,
+    k_out: &mut DMatrix<f64>,
+    delta_out: &mut DVector<f64>,
+    joseph_out: &mut DMatrix<f64>,
+) -> Option<f64> {
+    let p = SMatrix::<f64, N, N>::from_column_slice(p.as_slice());
+    let h = SMatrix::<f64, M, N>::from_column_slice(h.as_slice());
+    let r = SMatrix::<f64, M, M>::from_column_slice(rcov.as_slice());
+    let nu = SVector::<f64, M>::from_column_slice(nu.as_slice());
+    let pht = p * h.transpose();
+    let s = h * pht + r;
+    let s = (s + s.transpose()) * 0.5;
+    let chol = s.cholesky()?;
+    let d2 = nu.dot(&chol.solve(&nu));
+    let k = chol.solve(&pht.transpose()).transpose();
+    let delta = -(k * nu);
+    let ikh = SMatrix::<f64, N, N>::identity() - k * h;
+    let joseph = ikh * p * ikh.transpose() + k * r * k.transpose();
+    let joseph = (joseph + joseph.transpose()) * 0.5;
+    write(k_out, N, M, k.as_slice());
+    if delta_out.len() == N {
+        delta_out.as_mut_slice().copy_from_slice(delta.as_slice());
+    } else {
+        *delta_out = DVector::from_column_slice(delta.as_slice());
+    }
+    write(joseph_out, N, N, joseph.as_slice());
+    Some(d2)
+}
+
 /// The Joseph form `(I − K H) P (I − K H)ᵀ + K R Kᵀ`, symmetrised.
 #[must_use]
 pub fn joseph(

@@ -111,9 +111,12 @@ pub fn select_square_into(m: &DMatrix<f64>, rows: &[usize], out: &mut DMatrix<f6
     if out.shape() != (n, n) {
         *out = DMatrix::zeros(n, n);
     }
-    for (j, &c) in rows.iter().enumerate() {
-        for (i, &r) in rows.iter().enumerate() {
-            out[(i, j)] = m[(r, c)];
+    let stride = m.nrows();
+    let src = m.as_slice();
+    for (column, &c) in out.as_mut_slice().chunks_exact_mut(n.max(1)).zip(rows) {
+        let from = &src[c * stride..(c + 1) * stride];
+        for (o, &r) in column.iter_mut().zip(rows) {
+            *o = from[r];
         }
     }
 }
@@ -126,12 +129,15 @@ pub fn select_rows(m: &DMatrix<f64>, rows: &[usize]) -> DMatrix<f64> {
 
 /// `(A + Aᵀ)/2` in place.
 pub fn symmetrise(m: &mut DMatrix<f64>) {
-    let n = m.nrows();
-    for i in 0..n {
-        for j in (i + 1)..n {
-            let v = 0.5 * (m[(i, j)] + m[(j, i)]);
-            m[(i, j)] = v;
-            m[(j, i)] = v;
+    let n = m.nrows().min(m.ncols());
+    let stride = m.nrows();
+    let data = m.as_mut_slice();
+    for j in 0..n {
+        for i in (j + 1)..n {
+            // (i, j) is at i + j·stride, (j, i) at j + i·stride.
+            let v = 0.5 * (data[i + j * stride] + data[j + i * stride]);
+            data[i + j * stride] = v;
+            data[j + i * stride] = v;
         }
     }
 }

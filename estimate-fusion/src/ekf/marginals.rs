@@ -3,7 +3,7 @@
 //! grown.
 
 use estimate_core::{Key, KeyMap};
-use nalgebra::{DMatrix, DMatrixView};
+use nalgebra::DMatrix;
 
 /// Where a state's `dim × dim` block (column-major) sits in the arena.
 #[derive(Debug, Clone, Copy)]
@@ -23,27 +23,31 @@ pub(super) struct Marginals {
 }
 
 impl Marginals {
-    /// Stores `cov` (square) as the marginal of `key`, replacing any previous one.
-    pub(super) fn insert(&mut self, key: Key, cov: DMatrixView<'_, f64>) {
-        let dim = cov.nrows();
+    /// Stores the `dim × dim` diagonal block of `cov` at `offset` as the marginal of `key`,
+    /// replacing any previous one.
+    pub(super) fn insert(&mut self, key: Key, cov: &DMatrix<f64>, offset: usize, dim: usize) {
+        let stride = cov.nrows();
+        let columns = (offset..offset + dim).map(|c| &cov.as_slice()[c * stride + offset..][..dim]);
         if let Some(b) = self.blocks.get_mut(&key)
             && b.dim == dim
         {
             b.live = true;
-            for (slot, v) in self.data[b.offset..b.offset + dim * dim]
-                .iter_mut()
-                .zip(cov.iter())
+            for (slot, column) in self.data[b.offset..b.offset + dim * dim]
+                .chunks_exact_mut(dim.max(1))
+                .zip(columns)
             {
-                *slot = *v;
+                slot.copy_from_slice(column);
             }
             return;
         }
-        let offset = self.data.len();
-        self.data.extend(cov.iter());
+        let at = self.data.len();
+        for column in columns {
+            self.data.extend_from_slice(column);
+        }
         self.blocks.insert(
             key,
             Block {
-                offset,
+                offset: at,
                 dim,
                 live: true,
             },

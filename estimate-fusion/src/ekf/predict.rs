@@ -5,7 +5,7 @@ use estimate_core::{EstimatorError, Factor, Key, ValuesError};
 use estimate_manifold::DynManifold;
 use nalgebra::{DMatrix, SMatrix};
 
-use super::layout::{self, symmetrise};
+use super::layout;
 use super::workspace::{Bookkeeping, Workspace, shaped, shaped_vector, write, zeroed};
 use super::{Ekf, PREDICTION_ITERATIONS, RejectReason, is_state};
 use crate::rts::RtsStep;
@@ -70,6 +70,7 @@ impl Ekf {
     ) -> Result<(), EstimatorError> {
         // The newest state before this `add`: the one a new state is predicted from.
         let previous = self.newest.map(|(_, k)| k);
+        let previous_stamp = self.newest.map(|(s, _)| s);
         // `pending` first holds the keys of the initial guesses, which move into `current`.
         for (key, _) in &initial {
             if !pending.contains(key) {
@@ -239,6 +240,13 @@ impl Ekf {
                  `initial_sigma` (a prior)"
             )));
         }
+        // The augmented states' random walk over the interval to the new state (before the
+        // RTS record takes the predicted covariance).
+        if new_state.is_some()
+            && let Some(before) = previous_stamp
+        {
+            self.diffuse_augmented(stamp, stamp - before);
+        }
         if let Some(c) = capture.take()
             && let Some(n) = new_state
         {
@@ -356,13 +364,27 @@ impl Ekf {
         spare: &mut DMatrix<f64>,
     ) {
         let old = self.layout.dim();
+        let total = old + dim;
         let cov = spare;
-        shaped(cov, old + dim, old + dim);
-        cov.view_mut((0, 0), (old, old)).copy_from(&self.cov);
-        cov.view_mut((0, old), (old, dim)).copy_from(cross);
-        cov.view_mut((old, 0), (dim, old)).tr_copy_from(cross);
-        cov.view_mut((old, old), (dim, dim)).copy_from(block);
-        symmetrise(cov);
+        shaped(cov, total, total);
+        // Column by column on the contiguous column-major storage. `P` is symmetric and the
+        // cross blocks are exact transposes: only the new block needs symmetrising.
+        let (p, cross, block) = (self.cov.as_slice(), cross.as_slice(), block.as_slice());
+        let out = cov.as_mut_slice();
+        for c in 0..old {
+            let column = &mut out[c * total..(c + 1) * total];
+            column[..old].copy_from_slice(&p[c * old..(c + 1) * old]);
+            for j in 0..dim {
+                column[old + j] = cross[c + j * old];
+            }
+        }
+        for j in 0..dim {
+            let column = &mut out[(old + j) * total..(old + j + 1) * total];
+            column[..old].copy_from_slice(&cross[j * old..(j + 1) * old]);
+            for i in 0..dim {
+                column[old + i] = 0.5 * (block[i + j * dim] + block[j + i * dim]);
+            }
+        }
         std::mem::swap(&mut self.cov, cov);
         self.layout.push(n, dim);
     }
@@ -439,11 +461,8 @@ impl Ekf {
                 return Err(NotIntroduced::Reject(reason, e.to_string()));
             }
             let eval = &w.predict;
-            let finite = eval.residual.iter().all(|v| v.is_finite())
-                && eval
-                    .jacobians
-                    .iter()
-                    .all(|j| j.iter().all(|v| v.is_finite()));
+            let finite = all_finite(eval.residual.as_slice())
+                && eval.jacobians.iter().all(|j| all_finite(j.as_slice()));
             if !finite || eval.residual.len() != dim || eval.jacobians.len() != f.keys().len() {
                 restore(self, &mut start);
                 return Err(NotIntroduced::Reject(
@@ -494,7 +513,7 @@ impl Ekf {
         }
         f.noise().covariance_into(&mut w.predict_rcov);
         predicted_blocks(&self.cov, w);
-        if !(w.cross.iter().all(|v| v.is_finite()) && w.block.iter().all(|v| v.is_finite())) {
+        if !(all_finite(w.cross.as_slice()) && all_finite(w.block.as_slice())) {
             restore(self, &mut start);
             return Err(NotIntroduced::Reject(
                 RejectReason::Diverged,
@@ -624,6 +643,11 @@ fn predicted_blocks_fixed<const N: usize, const D: usize>(p: &DMatrix<f64>, w: &
     let block = a * cross + jn_inv * r * jn_inv.transpose();
     write(&mut w.cross, N, D, cross.as_slice());
     write(&mut w.block, D, D, block.as_slice());
+}
+
+/// Whether every value is finite (on the contiguous storage: cheaper than a matrix iterator).
+pub(super) fn all_finite(values: &[f64]) -> bool {
+    values.iter().all(|v| v.is_finite())
 }
 
 /// `[top; bottom]`.

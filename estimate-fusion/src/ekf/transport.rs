@@ -31,7 +31,7 @@ pub fn right_jacobian(value: &dyn DynManifold, delta: &[f64]) -> Option<DMatrix<
 /// known groups allocate nothing). Returns `false` (and leaves `out` unspecified) when `J_r` is
 /// the identity or the numerical fallback fails.
 pub fn right_jacobian_into(value: &dyn DynManifold, delta: &[f64], out: &mut DMatrix<f64>) -> bool {
-    if delta.iter().all(|d| *d == 0.0) || is_vector_space(value) {
+    if delta.iter().all(|d| *d == 0.0) {
         return false;
     }
     let any = value.as_any();
@@ -47,8 +47,8 @@ pub fn right_jacobian_into(value: &dyn DynManifold, delta: &[f64], out: &mut DMa
         typed::<SO3, 3>(delta, out);
         return true;
     }
-    if any.is::<Erased<SO2, 1>>() {
-        return false; // SO(2) is abelian: J_r = 1.
+    if any.is::<Erased<SO2, 1>>() || is_vector_space(value) {
+        return false; // SO(2) is abelian and Rⁿ a vector space: J_r = I.
     }
     match numerical(value, delta) {
         Some(j) => {

@@ -6,6 +6,7 @@ use estimate_manifold::DynManifold;
 use nalgebra::{DMatrix, DVector, SMatrix};
 
 use super::layout::symmetrise;
+use super::predict::all_finite;
 use super::transport::right_jacobian_into;
 use super::workspace::{Workspace, shaped, shaped_vector, zeroed, zeroed_vector};
 use super::{Ekf, Innovation, RejectReason, kalman};
@@ -29,6 +30,12 @@ impl Ekf {
     fn update_with(&mut self, stamp: f64, f: &dyn Factor, w: &mut Workspace) -> bool {
         let n = self.layout.dim();
         let iterations = self.settings.iterations;
+        if iterations == 1
+            && f.robust().is_none()
+            && !self.settings.robust_update.contains_key(f.name())
+        {
+            return self.update_plain(stamp, f, w);
+        }
         // The prior values, for re-linearising at X̂ ⊕ η (iterated EKF only).
         let prior: Vec<Box<dyn DynManifold>> = if iterations > 1 {
             self.layout
@@ -83,26 +90,7 @@ impl Ekf {
                 return false;
             };
             if it == 0 {
-                if !d2.is_finite() {
-                    self.reject(
-                        stamp,
-                        f,
-                        None,
-                        RejectReason::NonFinite,
-                        "non-finite innovation distance",
-                    );
-                    return false;
-                }
-                if let Some(t) = self.settings.gate.threshold(f.name(), r.len())
-                    && d2 > t
-                {
-                    self.reject(
-                        stamp,
-                        f,
-                        Some(d2),
-                        RejectReason::Gated,
-                        format!("above the gate {t:.4} for dimension {}", r.len()),
-                    );
+                if !self.admit(stamp, f, d2, r.len()) {
                     return false;
                 }
                 first_d2 = Some(d2);
@@ -190,8 +178,103 @@ impl Ekf {
         if iterations == 1 {
             self.apply(&w.eta);
         }
+        self.commit(stamp, f, first_d2, &prior, w);
+        true
+    }
+
+    /// The plain update (one iteration, no robust kernel or robust-update rule): the equations
+    /// of [`update_with`](Self::update_with) in one pass of [`kalman::update_into`].
+    fn update_plain(&mut self, stamp: f64, f: &dyn Factor, w: &mut Workspace) -> bool {
+        if let Err(e) = f.evaluate_into(&self.current, true, &mut w.update) {
+            let reason = match e {
+                FactorError::NonFinite { .. } => RejectReason::NonFinite,
+                _ => RejectReason::Invalid,
+            };
+            self.reject(stamp, f, None, reason, e.to_string());
+            return false;
+        }
+        if let Err((reason, detail)) = self.assemble(f, &w.update, &mut w.h) {
+            self.reject(stamp, f, None, reason, detail);
+            return false;
+        }
+        f.noise().covariance_into(&mut w.rcov);
+        let r = &w.update.residual;
+        let Some(d2) = kalman::update_into(
+            &self.cov,
+            &w.h,
+            &w.rcov,
+            r,
+            &mut w.k,
+            &mut w.eta,
+            &mut w.joseph,
+        ) else {
+            self.reject(
+                stamp,
+                f,
+                None,
+                RejectReason::NotPositiveDefinite,
+                "S = H P Hᵀ + R is not positive definite",
+            );
+            return false;
+        };
+        if !self.admit(stamp, f, d2, r.len()) {
+            return false;
+        }
+        if !(all_finite(w.eta.as_slice()) && all_finite(w.joseph.as_slice())) {
+            self.reject(
+                stamp,
+                f,
+                Some(d2),
+                RejectReason::Diverged,
+                "non-finite update",
+            );
+            return false;
+        }
+        self.apply(&w.eta);
+        self.commit(stamp, f, Some(d2), &[], w);
+        true
+    }
+
+    /// Whether the innovation distance `d2` of `f` (residual dimension `dim`) is finite and
+    /// inside the gate; records the rejection otherwise.
+    fn admit(&mut self, stamp: f64, f: &dyn Factor, d2: f64, dim: usize) -> bool {
+        if !d2.is_finite() {
+            self.reject(
+                stamp,
+                f,
+                None,
+                RejectReason::NonFinite,
+                "non-finite innovation distance",
+            );
+            return false;
+        }
+        if let Some(t) = self.settings.gate.threshold(f.name(), dim)
+            && d2 > t
+        {
+            self.reject(
+                stamp,
+                f,
+                Some(d2),
+                RejectReason::Gated,
+                format!("above the gate {t:.4} for dimension {dim}"),
+            );
+            return false;
+        }
+        true
+    }
+
+    /// The end of an applied update (the state already moved by `w.eta`): the covariance reset
+    /// on `w.joseph`, which becomes the filter's covariance, and the counters and NIS.
+    fn commit(
+        &mut self,
+        stamp: f64,
+        f: &dyn Factor,
+        first_d2: Option<f64>,
+        prior: &[Box<dyn DynManifold>],
+        w: &mut Workspace,
+    ) {
         if self.settings.covariance_reset {
-            self.reset(&prior, w);
+            self.reset(prior, w);
         }
         std::mem::swap(&mut self.cov, &mut w.joseph);
         self.counters.updates += 1;
@@ -203,7 +286,6 @@ impl Ekf {
             d2,
             dim: f.dim(),
         });
-        true
     }
 
     /// The Jacobian of `eval` stacked into the joint layout as `h`, checked with the residual.
@@ -220,7 +302,7 @@ impl Ekf {
                 format!("residual of dimension {m}, noise of {}", f.noise().dim()),
             ));
         }
-        if !eval.residual.iter().all(|v| v.is_finite()) {
+        if !all_finite(eval.residual.as_slice()) {
             return Err((
                 RejectReason::NonFinite,
                 "non-finite residual (NaN measurement?)".into(),
@@ -241,7 +323,7 @@ impl Ekf {
                     ),
                 ));
             }
-            if !j.iter().all(|v| v.is_finite()) {
+            if !all_finite(j.as_slice()) {
                 return Err((RejectReason::NonFinite, "non-finite Jacobian".into()));
             }
             let mut block = h.view_mut((0, s.offset), (m, s.dim));
@@ -324,7 +406,7 @@ fn reset_whole_fixed(p: &mut DMatrix<f64>, j: &DMatrix<f64>) -> bool {
         let pm = SMatrix::<f64, D, D>::from_column_slice(p.as_slice());
         let jm = SMatrix::<f64, D, D>::from_column_slice(j.as_slice());
         let out = jm * pm * jm.transpose();
-        p.copy_from_slice(out.as_slice());
+        p.as_mut_slice().copy_from_slice(out.as_slice());
         true
     }
     match p.nrows() {

@@ -105,7 +105,8 @@ pub(super) fn shaped_vector(v: &mut DVector<f64>, len: usize) {
 /// `out ← data` (column-major `rows × cols`), reusing `out`'s storage when the shape matches.
 pub(super) fn write(out: &mut DMatrix<f64>, rows: usize, cols: usize, data: &[f64]) {
     if out.shape() == (rows, cols) {
-        out.copy_from_slice(data);
+        // The storage is contiguous column-major: one memcpy.
+        out.as_mut_slice().copy_from_slice(data);
     } else {
         *out = DMatrix::from_column_slice(rows, cols, data);
     }
