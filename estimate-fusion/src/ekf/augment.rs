@@ -26,9 +26,8 @@
 //! the pose through every update. A state is constant (no process noise) unless it declares
 //! `random_walk = [σ…]`: then every prediction of a new state, `Δt` seconds after the previous
 //! one, adds `σ² Δt` to each component's variance (a random walk `a_{k+1} = a_k + w_k`,
-//! `w_k ~ N(0, diag(σ²) Δt)`; Groves 2013, *Principles of GNSS, Inertial, and Multisensor
-//! Integrated Navigation Systems*, §14.2.6, the sensor-error states of a navigation filter), so a
-//! slowly wandering bias is tracked instead of frozen. The final values and
+//! `w_k ~ N(0, diag(σ²) Δt)`, the usual model of a slowly varying sensor error), so a
+//! wandering bias is tracked instead of frozen. The final values and
 //! standard deviations are reported by name in the metrics (`augmented`).
 //!
 //! A declared state that no factor or initial guess ever mentions (no sensor uses it: a typo in
