@@ -156,17 +156,22 @@ fn the_imu_yaw_is_fused_with_its_offset_estimated() {
         nis["n"]
     );
     // Every IMU sample is applied (none makes its own state: the odometry chain stays whole) and
-    // the GPS is kept as without the IMU.
+    // the GPS is kept as without the IMU but for a few borderline fixes (d² 14-15 against the
+    // 13.8 gate) once the offset may wander.
     assert_eq!(nis["n"], 11_865, "{m:?}");
-    assert_eq!(m["rejected"], 0, "{:?}", m["rejected_list"]);
+    assert!(
+        m["rejected"].as_u64().unwrap() <= 8,
+        "{:?}",
+        m["rejected_list"]
+    );
     // The offset is identified, at the -113 deg ± 19 deg the IMU yaw shows against the GPS course
     // (PROVENANCE.md's comparison over 4 s GPS baselines).
     assert!(sigma < 5f64.to_radians(), "sigma {sigma}");
     assert!((b.to_degrees() + 113.0).abs() < 3.0 * 19.0, "offset {b}");
     // The effect on the outages (husky_ekf.toml, the same without the IMU: mean RMS 3.23 m).
     // The IMU's yaw wanders against the GPS course more than the wheel odometry's does (std
-    // 18.7° against 12.5°), so fusing it makes dead reckoning worse on this log (6.1 m); still
-    // metres, not a divergence.
+    // 18.7° against 12.5°). With a constant offset the filter trusted it and the outages grew to
+    // 6.13 m; the offset's random walk (0.01 rad/√s) brings them to about 4.1 m.
     let with = mean_rms("ekf_imu", &outage_rms("ekf_imu"));
-    assert!(with < 8.0, "mean RMS {with} m with the IMU yaw");
+    assert!(with < 5.0, "mean RMS {with} m with the IMU yaw");
 }
