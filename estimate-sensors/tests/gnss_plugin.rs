@@ -202,3 +202,50 @@ fn bad_configs_name_the_field() {
         .is_err()
     );
 }
+
+/// A fix newer than every state creates its state; the guess takes the heading of the newest
+/// state *estimated before* the fix (read before the fix's state is created, which has none).
+#[test]
+fn new_state_guess_takes_the_heading_of_the_previous_estimate() {
+    let datum = r#""datum":{"lat":42.375812,"lon":-71.147394,"alt":7.3}"#;
+    for (state, heading) in [("se2", 1.2_f64), ("se3", -0.8)] {
+        let mut s = sensor(&format!(
+            r#"{{"type":"gnss","id":"gps","noise":{{"kind":"white","sigma":1.0}},"lever_arm":[0.5,0.0,0.0],"state":"{state}",{datum}}}"#
+        ));
+        let mut timeline = Timeline::new();
+        let k0 = timeline.state_at(0.0).unwrap();
+        let mut current = Values::new();
+        if state == "se2" {
+            current.insert(k0, SE2::new(0.0, 0.0, heading));
+        } else {
+            current.insert(
+                k0,
+                SE3::from_parts(SO3::from_rpy(0.0, 0.0, heading), Vector3::zeros()),
+            );
+        }
+        let mut ctx = SensorContext::new(&mut timeline, &current);
+        let out = s
+            .process(&fix(1.0, 42.375812, -71.147394), &mut ctx)
+            .unwrap();
+        assert_eq!(out.initial.len(), 1);
+        let (key, guess) = &out.initial[0];
+        assert_ne!(*key, k0, "the fix at t = 1 s has its own new state");
+        let mut g = Values::new();
+        g.insert_dyn(*key, guess.clone_box());
+        // The antenna is at the datum, so the body is at −R(ψ) l with ψ the previous heading.
+        let (yaw, t) = if state == "se2" {
+            let x = *g.get::<SE2, 3>(*key).unwrap();
+            (x.theta(), Vector3::new(x.x(), x.y(), 0.0))
+        } else {
+            let x = *g.get::<SE3, 6>(*key).unwrap();
+            let r = x.rotation().matrix();
+            (r[(1, 0)].atan2(r[(0, 0)]), x.translation())
+        };
+        assert!(
+            (yaw - heading).abs() < 1e-12,
+            "{state}: yaw {yaw} vs {heading}"
+        );
+        let expect = -0.5 * Vector3::new(heading.cos(), heading.sin(), 0.0);
+        assert!((t - expect).amax() < 1e-6, "{state}: {t} vs {expect}");
+    }
+}

@@ -27,7 +27,7 @@
 //!   measurement covariance only: the context exposes no state covariance) exceeds `chi2` is
 //!   dropped; the Gauss-Markov chain then links the next fix to the last accepted one.
 //! - Initial guess for a new state: antenna position minus the rotated lever arm, with the
-//!   heading of the newest estimated state (0 if none).
+//!   heading of the newest state estimated before the fix (0 if none).
 //! - `state = "imu"`: the fix constrains the position of an IMU navigation state
 //!   ([`NavState`], the `imu` sensor's chain) and never creates a state (a state the IMU chain
 //!   does not reach would have no motion factor). It goes on the newest state, which the `imu`
@@ -235,14 +235,17 @@ impl GnssConfig {
 }
 
 /// The pose state of a fix at `stamp` (the newest state when it is at most `within` seconds
-/// older, else the state at the fix's stamp), and then the newest state (whose heading the
-/// initial guess takes).
+/// older, else the state at the fix's stamp), and then the newest state *before* this call
+/// (whose estimated heading the initial guess takes). The newest state is read first: once
+/// [`SensorContext::state_at`] has created the fix's state, that state is the newest and has no
+/// estimate yet.
 fn pose_target(ctx: &mut SensorContext<'_>, stamp: f64, within: f64) -> (Key, Option<Key>) {
-    let key = match ctx.latest_state() {
+    let latest = ctx.latest_state();
+    let key = match latest {
         Some((t, key)) if t <= stamp && stamp - t <= within => key,
         _ => ctx.state_at(stamp),
     };
-    (key, ctx.latest_state().map(|(_, k)| k))
+    (key, latest.map(|(_, k)| k))
 }
 
 #[derive(Debug, Clone, Copy)]
