@@ -1,11 +1,12 @@
 //! NMEA 0183 reader for the position sentences GGA and RMC, with the accuracy sentences GSA (DOP)
-//! and GST (error statistics), parsed by hand.
+//! and GST (error statistics), parsed with the `nmea` crate (AeroRust, <https://crates.io/crates/nmea>).
 //!
 //! Every `$` sentence must carry a valid `*hh` checksum (XOR of the bytes between `$` and `*`);
 //! a bad sentence is reported as [`ReaderError::Parse`] with its line, the failing field and the
 //! reason, and the [`OnError`] policy decides whether the log fails or the line is skipped (and
 //! kept in [`NmeaLog::skipped`]). Talker ids are not checked (`GP`, `GN`, `GL`, ... all accepted);
-//! other sentence types (GSV, VTG, ...) are checksum-verified and otherwise ignored.
+//! other sentence types the crate knows (GSV, VTG, ...) are checksum-verified and otherwise
+//! ignored. What this module adds to the crate is listed at [`parse_sentence`].
 //!
 //! Fixes: each GGA with fix quality ≥ 1 gives a [`GnssFix`] with ellipsoidal height =
 //! orthometric altitude + geoid separation (field 11, 0 if empty). RMC sentences supply the date
@@ -24,6 +25,11 @@ pub mod accuracy;
 use std::path::Path;
 
 pub use accuracy::{CovarianceSource, Gsa, Gst, NmeaAccuracy, UereTable};
+
+use ::nmea::sentences::rmc::RmcStatusOfFix;
+use ::nmea::sentences::{FixType, parse_gga, parse_gsa, parse_gst, parse_rmc};
+use ::nmea::{NmeaSentence, SentenceType, parse_nmea_sentence};
+use chrono::{Datelike, Timelike};
 
 use crate::gnss::GnssFix;
 use crate::readers::{OnError, ReaderError, read_text};
@@ -155,120 +161,171 @@ pub struct NmeaLog {
     pub skipped: Vec<ReaderError>,
 }
 
-/// Verify the checksum and split a sentence into its type (without talker) and fields.
-fn split_sentence(s: &str, require_checksum: bool) -> Result<(String, Vec<&str>), SentenceError> {
-    let Some(body_and_sum) = s.strip_prefix('$') else {
-        return Err(bad("start", "a sentence starting with `$`", s));
+/// The data fields of the sentences the reader parses, in order: (name, what is expected). A
+/// parse error of the `nmea` crate is located in a field by where its parser stopped.
+const GGA_FIELDS: &[(&str, &str)] = &[
+    ("time", "UTC time hhmmss(.ss)"),
+    ("latitude", "ddmm.mmmm"),
+    ("latitude hemisphere", "`N` or `S`"),
+    ("longitude", "dddmm.mmmm"),
+    ("longitude hemisphere", "`E` or `W`"),
+    ("quality", "a fix quality digit 0-9"),
+    ("satellites", "an integer"),
+    ("hdop", "a number"),
+    ("altitude", "a number"),
+    ("altitude unit", "`M`"),
+    ("geoid separation", "a number"),
+    ("geoid separation unit", "`M`"),
+];
+const RMC_FIELDS: &[(&str, &str)] = &[
+    ("time", "UTC time hhmmss(.ss)"),
+    ("status", "`A`, `D` or `V`"),
+    ("latitude", "ddmm.mmmm"),
+    ("latitude hemisphere", "`N` or `S`"),
+    ("longitude", "dddmm.mmmm"),
+    ("longitude hemisphere", "`E` or `W`"),
+    ("speed", "a number"),
+    ("course", "a number"),
+    ("date", "a valid ddmmyy date"),
+    ("magnetic variation", "a number"),
+    ("magnetic variation direction", "`E` or `W`"),
+    ("mode", "an FAA mode indicator letter"),
+    ("navigation status", "a navigation status letter"),
+];
+const GSA_FIELDS: &[(&str, &str)] = &[
+    ("mode", "`M` or `A`"),
+    ("fix type", "`1`, `2` or `3`"),
+    ("satellite 1", "a PRN number"),
+    ("satellite 2", "a PRN number"),
+    ("satellite 3", "a PRN number"),
+    ("satellite 4", "a PRN number"),
+    ("satellite 5", "a PRN number"),
+    ("satellite 6", "a PRN number"),
+    ("satellite 7", "a PRN number"),
+    ("satellite 8", "a PRN number"),
+    ("satellite 9", "a PRN number"),
+    ("satellite 10", "a PRN number"),
+    ("satellite 11", "a PRN number"),
+    ("satellite 12", "a PRN number"),
+    ("pdop", "a number"),
+    ("hdop", "a number"),
+    ("vdop", "a number"),
+];
+const GST_FIELDS: &[(&str, &str)] = &[
+    ("time", "UTC time hhmmss(.ss)"),
+    ("rms", "a number"),
+    ("semi-major sigma", "a number"),
+    ("semi-minor sigma", "a number"),
+    ("orientation", "a number"),
+    ("latitude sigma", "a number"),
+    ("longitude sigma", "a number"),
+    ("altitude sigma", "a number"),
+];
+
+/// A parse error of the `nmea` crate in the data of a `kind` sentence, located in its field:
+/// the crate's parsers stop at the failing field, so the commas before the unparsed rest count
+/// the field; a parser that ran out of input means too few fields.
+fn data_error(
+    kind: &str,
+    data: &str,
+    fields: &[(&str, &str)],
+    e: &::nmea::Error<'_>,
+) -> SentenceError {
+    let too_few = |found: &str| {
+        bad(
+            "fields",
+            format!("{} comma-separated {kind} fields", fields.len()),
+            found,
+        )
     };
-    let body = match body_and_sum.rsplit_once('*') {
-        Some((body, sum)) => {
-            let computed = body.bytes().fold(0u8, |a, b| a ^ b);
-            let given = u8::from_str_radix(sum.trim(), 16)
-                .ok()
-                .filter(|_| sum.trim().len() == 2);
-            match given {
-                Some(g) if g == computed => body,
-                Some(_) => {
-                    return Err(bad(
-                        "checksum",
-                        format!("*{computed:02X} (computed)"),
-                        &format!("*{sum}"),
-                    ));
-                }
-                None => return Err(bad("checksum", "two hex digits after `*`", sum)),
+    let ::nmea::Error::ParsingError(nom::Err::Error(stop) | nom::Err::Failure(stop)) = e else {
+        return bad(
+            "sentence",
+            format!("a valid {kind} sentence"),
+            &e.to_string(),
+        );
+    };
+    if stop.input.is_empty() {
+        return too_few(&data.split(',').count().to_string());
+    }
+    let at = data.len().saturating_sub(stop.input.len());
+    let index = data.get(..at).map_or(0, |s| s.matches(',').count());
+    match fields.get(index) {
+        Some((name, expected)) => bad(name, *expected, field(data, index)),
+        None => too_few(field(data, index)),
+    }
+}
+
+/// A framing error of the `nmea` crate (`$`, talker + type, `*hh`), located by where it
+/// stopped in `framed`.
+fn frame_error(framed: &str, e: &::nmea::Error<'_>) -> SentenceError {
+    let address = framed
+        .get(1..)
+        .and_then(|a| a.split([',', '*']).next())
+        .unwrap_or_default();
+    match e {
+        ::nmea::Error::ParsingError(nom::Err::Error(stop) | nom::Err::Failure(stop)) => {
+            match framed.len().saturating_sub(stop.input.len()) {
+                0 => bad("start", "a sentence starting with `$`", framed),
+                1..=6 => bad(
+                    "address",
+                    "a talker and an NMEA 0183 sentence type such as GPGGA",
+                    address,
+                ),
+                _ => bad(
+                    "checksum",
+                    "two hex digits after `*`",
+                    framed.rsplit('*').next().unwrap_or_default(),
+                ),
             }
         }
-        None if require_checksum => {
-            return Err(bad("checksum", "a `*hh` checksum at the end", s));
-        }
-        None => body_and_sum,
-    };
-    let fields: Vec<&str> = body.split(',').collect();
-    let address = fields.first().copied().unwrap_or_default();
-    if address.len() != 5 || !address.bytes().all(|b| b.is_ascii_alphanumeric()) {
-        return Err(bad(
-            "address",
-            "a 5-character talker+type such as GPGGA",
-            address,
-        ));
-    }
-    Ok((address[2..].to_string(), fields))
-}
-
-fn opt_f64(field: &str, t: &str) -> Result<Option<f64>, SentenceError> {
-    if t.is_empty() {
-        return Ok(None);
-    }
-    match t.parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok(Some(v)),
-        _ => Err(bad(field, "a number", t)),
+        ::nmea::Error::SentenceLength(n) => bad(
+            "length",
+            format!("at most {} characters", ::nmea::SENTENCE_MAX_LEN),
+            &n.to_string(),
+        ),
+        other => bad("sentence", "an NMEA 0183 sentence", &other.to_string()),
     }
 }
 
-/// `hhmmss(.sss)` → seconds of the day.
-fn parse_time(t: &str) -> Result<f64, SentenceError> {
-    let ok = t.len() >= 6 && t.as_bytes()[..6].iter().all(u8::is_ascii_digit);
-    let v = if ok { t.parse::<f64>().ok() } else { None };
-    let (h, m) = (t.get(0..2), t.get(2..4));
-    match (
-        v,
-        h.and_then(|h| h.parse::<u32>().ok()),
-        m.and_then(|m| m.parse::<u32>().ok()),
-    ) {
-        (Some(_), Some(h), Some(m)) if h < 24 && m < 60 => {
-            let s: f64 = t.get(4..).and_then(|s| s.parse().ok()).unwrap_or(f64::NAN);
-            if (0.0..61.0).contains(&s) {
-                Ok(f64::from(h) * 3600.0 + f64::from(m) * 60.0 + s)
-            } else {
-                Err(bad("time", "hhmmss.ss with seconds < 61", t))
-            }
-        }
-        _ => Err(bad("time", "UTC time hhmmss(.ss)", t)),
-    }
+/// The `nmea` crate keeps DOPs, altitudes, speeds and GST sigmas as `f32`, rounded from the
+/// sentence's decimal; the shortest decimal that round-trips that `f32` (its `Display`) is the
+/// sentence's own for the ≤ 7 significant digits receivers send, so parsing it as `f64` gives
+/// `0.9`, not `0.899999976`.
+fn widen(v: Option<f32>) -> Option<f64> {
+    v.map(|x| x.to_string().parse().unwrap_or(f64::from(x)))
 }
 
-/// `(d)ddmm.mmmm` + hemisphere → signed degrees.
-fn parse_angle(
-    field: &str,
-    value: &str,
-    hemi: &str,
+fn seconds_of_day(t: chrono::NaiveTime) -> f64 {
+    f64::from(t.num_seconds_from_midnight()) + f64::from(t.nanosecond()) / 1e9
+}
+
+fn required_time(time: Option<chrono::NaiveTime>, data: &str) -> Result<f64, SentenceError> {
+    time.map(seconds_of_day)
+        .ok_or_else(|| bad("time", "UTC time hhmmss(.ss)", field(data, 0)))
+}
+
+/// The crate's latitude or longitude (field `index` of `data`, `deg_digits` degree digits),
+/// checked for what the crate does not check: minutes below 60 and the value within ±`limit`°.
+fn checked_angle(
+    (name, index): (&str, usize),
+    data: &str,
+    value: Option<f64>,
     deg_digits: usize,
-    pos: char,
-    neg: char,
+    limit: f64,
 ) -> Result<Option<f64>, SentenceError> {
-    if value.is_empty() && hemi.is_empty() {
-        return Ok(None);
+    let Some(v) = value else { return Ok(None) };
+    let text = field(data, index);
+    let minutes = text.get(deg_digits..).and_then(|m| m.parse::<f64>().ok());
+    if minutes.is_some_and(|m| (0.0..60.0).contains(&m)) && v.abs() <= limit {
+        return Ok(Some(v));
     }
-    let digits_ok = value.len() > deg_digits + 1
-        && value.as_bytes()[..deg_digits + 2]
-            .iter()
-            .all(u8::is_ascii_digit);
-    let deg = value.get(..deg_digits).and_then(|d| d.parse::<f64>().ok());
-    let min = value.get(deg_digits..).and_then(|m| m.parse::<f64>().ok());
-    let limit = if deg_digits == 2 { 90.0 } else { 180.0 };
     let form = if deg_digits == 2 {
         "ddmm.mmmm"
     } else {
         "dddmm.mmmm"
     };
-    let v = match (digits_ok, deg, min) {
-        (true, Some(d), Some(m)) if (0.0..60.0).contains(&m) && d + m / 60.0 <= limit => {
-            d + m / 60.0
-        }
-        _ => return Err(bad(field, format!("{form} within ±{limit}°"), value)),
-    };
-    let sign = match hemi.chars().next() {
-        Some(c) if c == pos && hemi.len() == 1 => 1.0,
-        Some(c) if c == neg && hemi.len() == 1 => -1.0,
-        _ => {
-            return Err(bad(
-                &format!("{field} hemisphere"),
-                format!("`{pos}` or `{neg}`"),
-                hemi,
-            ));
-        }
-    };
-    Ok(Some(sign * v))
+    Err(bad(name, format!("{form} within ±{limit}°"), text))
 }
 
 /// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's `days_from_civil`).
@@ -282,48 +339,101 @@ pub fn days_from_civil(y: i64, m: u32, d: u32) -> i64 {
     era * 146_097 + doe - 719_468
 }
 
-/// `ddmmyy` → days since 1970 (two-digit years: 80-99 → 19xx, 00-79 → 20xx).
-fn parse_date(t: &str) -> Result<i64, SentenceError> {
-    let ok = t.len() == 6 && t.bytes().all(|b| b.is_ascii_digit());
-    let num = |r: std::ops::Range<usize>| t.get(r).and_then(|s| s.parse::<u32>().ok());
-    match (ok, num(0..2), num(2..4), num(4..6)) {
-        (true, Some(d), Some(m), Some(y)) if (1..=12).contains(&m) => {
-            let year = if y >= 80 {
-                1900 + i64::from(y)
-            } else {
-                2000 + i64::from(y)
-            };
-            let leap = (year % 4 == 0 && year % 100 != 0) || year % 400 == 0;
-            let dim = [
-                31,
-                if leap { 29 } else { 28 },
-                31,
-                30,
-                31,
-                30,
-                31,
-                31,
-                30,
-                31,
-                30,
-                31,
-            ];
-            let max = dim.get(m as usize - 1).copied().unwrap_or(31);
-            if (1..=max).contains(&d) {
-                Ok(days_from_civil(year, m, d))
-            } else {
-                Err(bad("date", "a valid ddmmyy date", t))
-            }
+fn field<'a>(data: &'a str, i: usize) -> &'a str {
+    data.split(',').nth(i).unwrap_or("")
+}
+
+fn gga(sentence: NmeaSentence<'_>) -> Result<Gga, SentenceError> {
+    let data = sentence.data;
+    // The crate's `FixType` ends at 8 (simulator); quality 9 (SBAS, sent by NMEA 4.x receivers)
+    // is parsed as 2 (differential) and restored.
+    let sbas = field(data, 5) == "9";
+    let patched: String;
+    let sentence = if sbas {
+        patched = data
+            .split(',')
+            .enumerate()
+            .map(|(i, f)| if i == 5 { "2" } else { f })
+            .collect::<Vec<_>>()
+            .join(",");
+        NmeaSentence {
+            data: &patched,
+            ..sentence
         }
-        _ => Err(bad("date", "a valid ddmmyy date", t)),
+    } else {
+        sentence
+    };
+    let g = parse_gga(sentence).map_err(|e| data_error("GGA", data, GGA_FIELDS, &e))?;
+    let time_of_day = required_time(g.fix_time, data)?;
+    let lat = checked_angle(("latitude", 1), data, g.latitude, 2, 90.0)?;
+    let lon = checked_angle(("longitude", 3), data, g.longitude, 3, 180.0)?;
+    let quality = match g.fix_type {
+        _ if sbas => 9,
+        Some(FixType::Gps) => 1,
+        Some(FixType::DGps) => 2,
+        Some(FixType::Pps) => 3,
+        Some(FixType::Rtk) => 4,
+        Some(FixType::FloatRtk) => 5,
+        Some(FixType::Estimated) => 6,
+        Some(FixType::Manual) => 7,
+        Some(FixType::Simulation) => 8,
+        Some(FixType::Invalid) | None => 0,
+    };
+    let altitude_msl = widen(g.altitude);
+    if quality > 0 && (lat.is_none() || lon.is_none() || altitude_msl.is_none()) {
+        return Err(bad(
+            "position",
+            "latitude, longitude and altitude for a fix with quality > 0",
+            data,
+        ));
     }
+    Ok(Gga {
+        time_of_day,
+        lat,
+        lon,
+        quality,
+        satellites: g.fix_satellites,
+        hdop: widen(g.hdop),
+        altitude_msl,
+        geoid_separation: widen(g.geoid_separation),
+    })
 }
 
-fn field<'a>(f: &[&'a str], i: usize) -> &'a str {
-    f.get(i).copied().unwrap_or("")
+fn rmc(sentence: NmeaSentence<'_>) -> Result<Rmc, SentenceError> {
+    let data = sentence.data;
+    let r = parse_rmc(sentence).map_err(|e| data_error("RMC", data, RMC_FIELDS, &e))?;
+    let time_of_day = required_time(r.fix_time, data)?;
+    let days = r
+        .fix_date
+        .map(|d| days_from_civil(i64::from(d.year()), d.month(), d.day()))
+        .ok_or_else(|| bad("date", "a valid ddmmyy date", field(data, 8)))?;
+    let valid = r.status_of_fix != RmcStatusOfFix::Invalid;
+    let lat = checked_angle(("latitude", 2), data, r.lat, 2, 90.0)?;
+    let lon = checked_angle(("longitude", 4), data, r.lon, 3, 180.0)?;
+    if valid && (lat.is_none() || lon.is_none()) {
+        return Err(bad("position", "latitude and longitude for status A", data));
+    }
+    Ok(Rmc {
+        time_of_day,
+        valid,
+        lat,
+        lon,
+        speed_knots: widen(r.speed_over_ground),
+        course_deg: widen(r.true_course),
+        days,
+    })
 }
 
-/// Parse one NMEA sentence (checksum verified).
+/// Parse one NMEA sentence with the `nmea` crate, checksum verified.
+///
+/// The crate frames the sentence (`$`, talker, type, `*hh`) and parses the fields of GGA, RMC,
+/// GSA and GST; its errors are located in the failing field ([`SentenceError::field`]). This
+/// function adds what the crate does not do: the checksum comparison's report (computed vs
+/// given), sentences without a checksum when `require_checksum` is false (the crate always
+/// wants one), minutes below 60 and latitudes/longitudes within range, GGA fix quality 9
+/// (SBAS), and the fields a fix needs (time, position, RMC date). Sentence types the crate
+/// knows but this reader does not use (GSV, VTG, ...) are [`Sentence::Other`]; types it does
+/// not know (proprietary `$P...` ones other than `PGRMZ`) are `address` errors.
 ///
 /// # Example
 ///
@@ -339,118 +449,52 @@ fn field<'a>(f: &[&'a str], i: usize) -> &'a str {
 /// assert_eq!(err.field, "checksum");
 /// ```
 pub fn parse_sentence(s: &str, require_checksum: bool) -> Result<Sentence, SentenceError> {
-    let (kind, f) = split_sentence(s.trim(), require_checksum)?;
-    match kind.as_str() {
-        "GGA" => {
-            if f.len() < 15 {
-                return Err(bad(
-                    "fields",
-                    "15 comma-separated GGA fields",
-                    &f.len().to_string(),
-                ));
-            }
-            let time_of_day = parse_time(field(&f, 1))?;
-            let lat = parse_angle("latitude", field(&f, 2), field(&f, 3), 2, 'N', 'S')?;
-            let lon = parse_angle("longitude", field(&f, 4), field(&f, 5), 3, 'E', 'W')?;
-            let q = field(&f, 6);
-            let quality = q
-                .parse::<u8>()
-                .ok()
-                .filter(|v| *v <= 9)
-                .ok_or_else(|| bad("quality", "a fix quality digit 0-9", q))?;
-            let sats = field(&f, 7);
-            let satellites = if sats.is_empty() {
-                None
-            } else {
-                Some(
-                    sats.parse::<u32>()
-                        .map_err(|_| bad("satellites", "an integer", sats))?,
-                )
-            };
-            let hdop = opt_f64("hdop", field(&f, 8))?;
-            let altitude_msl = opt_f64("altitude", field(&f, 9))?;
-            let geoid_separation = opt_f64("geoid separation", field(&f, 11))?;
-            if quality > 0 && (lat.is_none() || lon.is_none() || altitude_msl.is_none()) {
-                return Err(bad(
-                    "position",
-                    "latitude, longitude and altitude for a fix with quality > 0",
-                    s,
-                ));
-            }
-            Ok(Sentence::Gga(Gga {
-                time_of_day,
-                lat,
-                lon,
-                quality,
-                satellites,
-                hdop,
-                altitude_msl,
-                geoid_separation,
-            }))
-        }
-        "RMC" => {
-            if f.len() < 10 {
-                return Err(bad(
-                    "fields",
-                    "at least 10 comma-separated RMC fields",
-                    &f.len().to_string(),
-                ));
-            }
-            let time_of_day = parse_time(field(&f, 1))?;
-            let valid = match field(&f, 2) {
-                "A" => true,
-                "V" => false,
-                other => return Err(bad("status", "`A` or `V`", other)),
-            };
-            let lat = parse_angle("latitude", field(&f, 3), field(&f, 4), 2, 'N', 'S')?;
-            let lon = parse_angle("longitude", field(&f, 5), field(&f, 6), 3, 'E', 'W')?;
-            let speed_knots = opt_f64("speed", field(&f, 7))?;
-            let course_deg = opt_f64("course", field(&f, 8))?;
-            let days = parse_date(field(&f, 9))?;
-            if valid && (lat.is_none() || lon.is_none()) {
-                return Err(bad("position", "latitude and longitude for status A", s));
-            }
-            Ok(Sentence::Rmc(Rmc {
-                time_of_day,
-                valid,
-                lat,
-                lon,
-                speed_knots,
-                course_deg,
-                days,
-            }))
-        }
-        "GSA" => {
-            if f.len() < 18 {
-                return Err(bad(
-                    "fields",
-                    "at least 18 comma-separated GSA fields",
-                    &f.len().to_string(),
-                ));
-            }
+    let s = s.trim();
+    let has_checksum = s.contains('*');
+    if !has_checksum && require_checksum {
+        return Err(bad("checksum", "a `*hh` checksum at the end", s));
+    }
+    // Without a checksum (allowed by config) a placeholder lets the crate frame the sentence;
+    // it is not compared.
+    let placeholder: String;
+    let framed = if has_checksum {
+        s
+    } else {
+        placeholder = format!("{s}*00");
+        &placeholder
+    };
+    let sentence = parse_nmea_sentence(framed).map_err(|e| frame_error(framed, &e))?;
+    let computed = sentence.calc_checksum();
+    if has_checksum && sentence.checksum != computed {
+        return Err(bad(
+            "checksum",
+            format!("*{computed:02X} (computed)"),
+            &format!("*{:02X}", sentence.checksum),
+        ));
+    }
+    let data = sentence.data;
+    match sentence.message_id {
+        SentenceType::GGA => gga(sentence).map(Sentence::Gga),
+        SentenceType::RMC => rmc(sentence).map(Sentence::Rmc),
+        SentenceType::GSA => {
+            let g = parse_gsa(sentence).map_err(|e| data_error("GSA", data, GSA_FIELDS, &e))?;
             Ok(Sentence::Gsa(Gsa {
-                pdop: opt_f64("pdop", field(&f, 15))?,
-                hdop: opt_f64("hdop", field(&f, 16))?,
-                vdop: opt_f64("vdop", field(&f, 17))?,
+                pdop: widen(g.pdop),
+                hdop: widen(g.hdop),
+                vdop: widen(g.vdop),
             }))
         }
-        "GST" => {
-            if f.len() < 9 {
-                return Err(bad(
-                    "fields",
-                    "9 comma-separated GST fields",
-                    &f.len().to_string(),
-                ));
-            }
+        SentenceType::GST => {
+            let g = parse_gst(sentence).map_err(|e| data_error("GST", data, GST_FIELDS, &e))?;
             Ok(Sentence::Gst(Gst {
-                time_of_day: parse_time(field(&f, 1))?,
-                rms: opt_f64("rms", field(&f, 2))?,
-                sigma_major: opt_f64("semi-major sigma", field(&f, 3))?,
-                sigma_minor: opt_f64("semi-minor sigma", field(&f, 4))?,
-                orientation_deg: opt_f64("orientation", field(&f, 5))?,
-                sigma_lat: opt_f64("latitude sigma", field(&f, 6))?,
-                sigma_lon: opt_f64("longitude sigma", field(&f, 7))?,
-                sigma_alt: opt_f64("altitude sigma", field(&f, 8))?,
+                time_of_day: required_time(g.time, data)?,
+                rms: widen(g.rms_sd),
+                sigma_major: widen(g.ellipse_semi_major_sd),
+                sigma_minor: widen(g.ellipse_semi_minor_sd),
+                orientation_deg: widen(g.err_ellipse_orientation),
+                sigma_lat: widen(g.lat_sd),
+                sigma_lon: widen(g.long_sd),
+                sigma_alt: widen(g.alt_sd),
             }))
         }
         _ => Ok(Sentence::Other),
