@@ -204,6 +204,23 @@ pub fn enu_yaw(angle: f64, convention: HeadingConvention, decl: f64) -> f64 {
     }
 }
 
+/// The measured angle [rad] in `convention` of an ENU yaw `yaw` (the inverse of [`enu_yaw`]),
+/// wrapped into `(−π, π]`.
+///
+/// ```
+/// use estimate_sensors::heading::{HeadingConvention, enu_yaw, measured_angle};
+/// let decl = 4.6f64.to_radians();
+/// let a = measured_angle(0.3, HeadingConvention::Compass, decl);
+/// assert!((enu_yaw(a, HeadingConvention::Compass, decl) - 0.3).abs() < 1e-15);
+/// ```
+#[must_use]
+pub fn measured_angle(yaw: f64, convention: HeadingConvention, decl: f64) -> f64 {
+    match convention {
+        HeadingConvention::Enu => wrap_angle(yaw),
+        HeadingConvention::Compass => wrap_angle(core::f64::consts::FRAC_PI_2 - yaw - decl),
+    }
+}
+
 /// The state type of the `heading` sensor.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -249,6 +266,41 @@ pub struct HeadingConfig {
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
+}
+
+impl HeadingConfig {
+    /// A noisy reading of this sensor for a ground-truth state of ENU yaw `yaw` [rad] (the
+    /// sampler of the model, for simulation and Monte Carlo tests): the ENU yaw `yaw + σ n`,
+    /// `n ~ N(0, 1)`, in the configured convention and declination ([`measured_angle`]), so the
+    /// factor's residual at the truth is `−σ n`, of the claimed variance `σ²`. With an
+    /// `offset_state`, `b` is the true offset: the reading is `yaw + b + σ n`.
+    ///
+    /// ```
+    /// use estimate_sensors::heading::{HeadingConfig, HeadingConvention, HeadingState, enu_yaw};
+    /// use rand::SeedableRng;
+    /// let c = HeadingConfig { id: "compass".into(), channel: None, sigma: 0.05,
+    ///     convention: HeadingConvention::Compass, declination_deg: 4.6, state: HeadingState::Se2,
+    ///     attach_within: 0.0, offset_state: None };
+    /// let mut rng = rand::rngs::SmallRng::seed_from_u64(1);
+    /// let h = c.sample(1.0, 0.0, &mut rng);
+    /// let yaw = enu_yaw(h.angle, c.convention, c.declination_deg.to_radians());
+    /// assert!((yaw - 1.0).abs() < 5.0 * 0.05);
+    /// ```
+    pub fn sample<R: rand::Rng + ?Sized>(&self, yaw: f64, offset: f64, rng: &mut R) -> Heading {
+        let z = yaw + offset + self.sigma * crate::odometry::std_normal(rng);
+        Heading {
+            angle: measured_angle(z, self.convention, self.declination_deg.to_radians()),
+        }
+    }
+
+    /// [`sample`](Self::sample) of the yaw of a state (SE(2), SE(3) or IMU), no offset.
+    pub fn sample_state<X: Yaw<D>, const D: usize, R: rand::Rng + ?Sized>(
+        &self,
+        truth: &X,
+        rng: &mut R,
+    ) -> Heading {
+        self.sample(truth.yaw().0, 0.0, rng)
+    }
 }
 
 struct HeadingSensor {

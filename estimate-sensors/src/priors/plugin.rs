@@ -28,8 +28,10 @@ use estimate_core::{
     BuildContext, ConfigError, Diagonal, Measurement, PriorResidual, Sensor, SensorConfig,
     SensorContext, SensorError, SensorOutput, Timeline, UnaryFactor, submit_plugin,
 };
-use estimate_manifold::{DynManifold, Erased, LieGroup, SE2, SE3, SO3};
-use nalgebra::{Vector2, Vector3};
+use estimate_manifold::{
+    DynManifold, Erased, LieGroup, ManifoldError, SE2, SE3, SO3, sample_gaussian,
+};
+use nalgebra::{SMatrix, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::PositionPriorResidual;
@@ -158,6 +160,72 @@ pub struct PosePriorConfig {
     pub pose: Vec<f64>,
     /// Standard deviations in the tangent at the mean (3 for se2, 6 for se3: ρ then φ).
     pub sigmas: Vec<f64>,
+}
+
+/// `diag(sigmas²)` as a `D × D` tangent covariance (NaN where `sigmas` is short, which
+/// [`sample_gaussian`] rejects).
+fn diagonal_covariance<const D: usize>(sigmas: &[f64]) -> SMatrix<f64, D, D> {
+    SMatrix::from_fn(|i, j| {
+        if i == j {
+            sigmas.get(i).map_or(f64::NAN, |s| s * s)
+        } else {
+            0.0
+        }
+    })
+}
+
+impl PosePriorConfig {
+    /// The model's sampler: this prior with a noisy mean for the ground-truth pose `truth`,
+    /// `Z = X ⊕ ε = X · Exp(ε)`, `ε ~ N(0, diag(sigmas²))` in the tangent (seeded by `rng`), so
+    /// the factor's residual at the truth, `Log(Z⁻¹ X) = −ε`, has the claimed covariance.
+    /// `state = "se2"`.
+    ///
+    /// # Errors
+    /// [`ManifoldError::NotPositiveDefinite`] when `sigmas` are not three finite positive values.
+    ///
+    /// # Example
+    /// ```
+    /// use estimate_manifold::SE2;
+    /// use estimate_sensors::priors::{PosePriorConfig, PriorState};
+    /// use rand::SeedableRng;
+    /// let c = PosePriorConfig { id: "start".into(), channel: Some("wheels".into()), stamp: None,
+    ///     state: PriorState::Se2, pose: vec![0.0; 3], sigmas: vec![0.1, 0.1, 0.05] };
+    /// let mut rng = rand::rngs::SmallRng::seed_from_u64(3);
+    /// let noisy = c.sample_se2(&SE2::new(2.0, 1.0, 0.5), &mut rng)?;
+    /// assert!((noisy.pose[0] - 2.0).abs() < 1.0 && (noisy.pose[2] - 0.5).abs() < 0.5);
+    /// # Ok::<(), estimate_manifold::ManifoldError>(())
+    /// ```
+    pub fn sample_se2<R: rand::Rng + ?Sized>(
+        &self,
+        truth: &SE2,
+        rng: &mut R,
+    ) -> Result<Self, ManifoldError> {
+        let z = sample_gaussian(truth, &diagonal_covariance::<3>(&self.sigmas), rng)?;
+        Ok(Self {
+            pose: vec![z.x(), z.y(), z.theta()],
+            ..self.clone()
+        })
+    }
+
+    /// [`sample_se2`](Self::sample_se2) for `state = "se3"`: `pose = [x, y, z, roll, pitch,
+    /// yaw]` of `Z = X · Exp(ε)`, `ε = (ρ, φ)`.
+    ///
+    /// # Errors
+    /// [`ManifoldError::NotPositiveDefinite`] when `sigmas` are not six finite positive values.
+    pub fn sample_se3<R: rand::Rng + ?Sized>(
+        &self,
+        truth: &SE3,
+        rng: &mut R,
+    ) -> Result<Self, ManifoldError> {
+        let z = sample_gaussian(truth, &diagonal_covariance::<6>(&self.sigmas), rng)?;
+        let (roll, pitch, yaw) =
+            nalgebra::Rotation3::from_matrix_unchecked(z.rotation().matrix()).euler_angles();
+        let t = z.translation();
+        Ok(Self {
+            pose: vec![t.x, t.y, t.z, roll, pitch, yaw],
+            ..self.clone()
+        })
+    }
 }
 
 struct PosePrior {
@@ -291,6 +359,34 @@ pub struct PositionPriorConfig {
     pub position: Vec<f64>,
     /// Standard deviations per axis [m].
     pub sigmas: Vec<f64>,
+}
+
+impl PositionPriorConfig {
+    /// The model's sampler: this prior with a noisy position for the ground-truth position
+    /// `truth` (`[x, y]` for se2, `[x, y, z]` otherwise; extra entries are ignored), `z = t + σ ⊙
+    /// n`, `n ~ N(0, I)`, so the residual at the truth, `t − z`, has the claimed covariance
+    /// `diag(sigmas²)`.
+    ///
+    /// ```
+    /// use estimate_sensors::priors::{PositionPriorConfig, PriorState};
+    /// use rand::SeedableRng;
+    /// let c = PositionPriorConfig { id: "surveyed".into(), channel: None, stamp: Some(0.0),
+    ///     state: PriorState::Se3, position: vec![0.0; 3], sigmas: vec![0.05, 0.05, 0.1] };
+    /// let mut rng = rand::rngs::SmallRng::seed_from_u64(5);
+    /// let noisy = c.sample(&[10.0, 4.0, 0.0], &mut rng);
+    /// assert!((noisy.position[0] - 10.0).abs() < 0.5 && noisy.position.len() == 3);
+    /// ```
+    pub fn sample<R: rand::Rng + ?Sized>(&self, truth: &[f64], rng: &mut R) -> Self {
+        let position = truth
+            .iter()
+            .zip(&self.sigmas)
+            .map(|(t, s)| t + s * crate::odometry::std_normal(rng))
+            .collect();
+        Self {
+            position,
+            ..self.clone()
+        }
+    }
 }
 
 struct PositionPrior {
