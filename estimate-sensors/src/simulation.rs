@@ -5,7 +5,9 @@
 //! A scenario is a config-facing trait object ([`ScenarioConfig`], `#[typetag::serde(tag =
 //! "type")]`, so a downstream crate adds its own by implementing the trait): given a seed it
 //! produces a [`SimulatedDataset`] — the ground truth as a stamped trajectory and the sensor
-//! records in stamp order. The built-in scenarios:
+//! records in stamp order. The built-in scenarios (`mirats_tur_p_path` and `bakirci_stop_and_go`
+//! also take an optional `imu`, `heading` and `ackermann` sensor, off by default:
+//! [`motion_sensors`]):
 //!
 //! | `type` | seed | generator |
 //! |---|---|---|
@@ -31,6 +33,7 @@ pub mod balakirsky;
 pub mod dataset;
 pub mod knuth_barooah;
 pub mod mirats_tur;
+pub mod motion_sensors;
 pub mod rng;
 pub mod sensors;
 pub mod source;

@@ -63,11 +63,13 @@ pub fn ideal_imu(
 }
 
 /// Adds IMU noise to ideal samples: white noise of density `σ` (standard deviation `σ/√Δt` per
-/// sample) and biases drifting as random walks (`σ_b √Δt` per sample), seeded.
+/// sample) and biases drifting as random walks (`σ_b √Δt` per sample), drawn from `R` (a
+/// `SmallRng` seeded by [`new`](ImuNoiseSampler::new), or any RNG by
+/// [`with_rng`](ImuNoiseSampler::with_rng), e.g. a simulation's portable ChaCha stream).
 #[derive(Debug, Clone)]
-pub struct ImuNoiseSampler {
+pub struct ImuNoiseSampler<R = SmallRng> {
     noise: ImuNoise,
-    rng: SmallRng,
+    rng: R,
 }
 
 /// Noisy samples and the bias drift that corrupted them.
@@ -80,14 +82,19 @@ pub struct NoisySamples {
     pub bias_drift: Vec<(Vector3<f64>, Vector3<f64>)>,
 }
 
-impl ImuNoiseSampler {
+impl ImuNoiseSampler<SmallRng> {
     /// A sampler with densities `noise` and RNG seed `seed`.
     #[must_use]
     pub fn new(noise: ImuNoise, seed: u64) -> Self {
-        Self {
-            noise,
-            rng: SmallRng::seed_from_u64(seed),
-        }
+        Self::with_rng(noise, SmallRng::seed_from_u64(seed))
+    }
+}
+
+impl<R: rand::Rng> ImuNoiseSampler<R> {
+    /// A sampler with densities `noise` drawing from `rng`.
+    #[must_use]
+    pub fn with_rng(noise: ImuNoise, rng: R) -> Self {
+        Self { noise, rng }
     }
 
     fn gaussian3(&mut self, sigma: f64) -> Vector3<f64> {

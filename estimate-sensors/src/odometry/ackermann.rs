@@ -282,3 +282,125 @@ impl Ackermann {
         super::predict_state(prev, &self.increment(reading))
     }
 }
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Column names of an Ackermann CSV (`payload = { kind = "ackermann", ... }` of the `csv`
+/// source): a stamp, the speed and the steering angle, and optionally the duration each reading
+/// is held over (default: the time since the previous row, 0 for the first, which only anchors
+/// the odometry chain).
+///
+/// ```toml
+/// [[sources]]
+/// type = "csv"
+/// path = "car.csv"
+/// channel = "car"
+/// payload = { kind = "ackermann", stamp = "stamp_s", speed = "speed_mps",
+///             steering = "steering_rad", dt = "dt_s" }
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CsvAckermannColumns {
+    /// Stamp column.
+    pub stamp: String,
+    /// Multiplier taking the stamp column to seconds (default 1).
+    #[serde(default = "one")]
+    pub stamp_scale: f64,
+    /// Speed column.
+    pub speed: String,
+    /// Multiplier taking the speed column to m/s (default 1).
+    #[serde(default = "one")]
+    pub speed_scale: f64,
+    /// Steering-angle column.
+    pub steering: String,
+    /// Multiplier taking the steering column to radians (default 1; `π/180` for degrees).
+    #[serde(default = "one")]
+    pub steering_scale: f64,
+    /// Duration column [s], if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt: Option<String>,
+}
+
+impl CsvAckermannColumns {
+    /// The readings of a table.
+    ///
+    /// # Errors
+    /// [`ReaderError::Parse`] naming the file, line and column of a missing column, a malformed
+    /// number or an invalid reading (a steering angle of ±90° or more, a negative duration).
+    ///
+    /// # Example
+    /// ```
+    /// use estimate_sensors::odometry::ackermann::CsvAckermannColumns;
+    /// use estimate_sensors::readers::csv::{CsvOptions, CsvTable};
+    /// let text = "t,v,delta\n0.0,0.0,0.0\n0.1,2.0,0.05\n";
+    /// let mut table = CsvTable::parse(text, "car.csv", &CsvOptions::default())?;
+    /// let columns = CsvAckermannColumns { stamp: "t".into(), stamp_scale: 1.0, speed: "v".into(),
+    ///     speed_scale: 1.0, steering: "delta".into(), steering_scale: 1.0, dt: None };
+    /// let r = columns.read(&mut table)?;
+    /// assert_eq!((r[1].value.speed, r[1].value.steering), (2.0, 0.05));
+    /// assert!((r[1].value.dt - 0.1).abs() < 1e-15 && r[0].value.dt == 0.0);
+    /// # Ok::<(), estimate_sensors::readers::ReaderError>(())
+    /// ```
+    pub fn read(
+        &self,
+        table: &mut crate::readers::csv::CsvTable,
+    ) -> Result<Vec<crate::readers::csv::Stamped<AckermannReading>>, crate::readers::ReaderError>
+    {
+        use crate::readers::ReaderError;
+        use crate::readers::csv::Stamped;
+        for (name, s) in [
+            ("stamp_scale", self.stamp_scale),
+            ("speed_scale", self.speed_scale),
+            ("steering_scale", self.steering_scale),
+        ] {
+            if !(s.is_finite() && s != 0.0) {
+                return Err(ReaderError::parse(
+                    &table.file,
+                    1,
+                    name,
+                    "a finite non-zero scale",
+                    s.to_string(),
+                ));
+            }
+        }
+        let st = table.column(&self.stamp)?;
+        let sp = table.column(&self.speed)?;
+        let de = table.column(&self.steering)?;
+        let dt = match &self.dt {
+            Some(name) => Some((table.column(name)?, name.as_str())),
+            None => None,
+        };
+        let mut previous: Option<f64> = None;
+        table.map_rows(|t, row| {
+            let stamp = t.number(row, st, &self.stamp)? * self.stamp_scale;
+            let duration = match dt {
+                Some((c, name)) => t.number(row, c, name)?,
+                None => previous.map_or(0.0, |p| stamp - p),
+            };
+            let value = AckermannReading {
+                speed: t.number(row, sp, &self.speed)? * self.speed_scale,
+                steering: t.number(row, de, &self.steering)? * self.steering_scale,
+                dt: duration,
+            };
+            value.validate().map_err(|e| {
+                let (field, expected) = if duration < 0.0 {
+                    (
+                        self.dt.as_deref().unwrap_or(&self.stamp),
+                        "a non-negative duration (stamps not decreasing)",
+                    )
+                } else {
+                    (self.steering.as_str(), "a steering angle within ±90°")
+                };
+                ReaderError::parse(&t.file, row.line, field, expected, e.to_string())
+            })?;
+            previous = Some(stamp);
+            Ok(Stamped {
+                stamp,
+                line: row.line,
+                value,
+            })
+        })
+    }
+}

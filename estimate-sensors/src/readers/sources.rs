@@ -119,6 +119,8 @@ pub enum CsvPayload {
     Imu(crate::imu::CsvImuColumns),
     /// Headings → [`crate::heading::Heading`].
     Heading(crate::heading::CsvHeadingColumns),
+    /// Ackermann speed and steering → [`crate::odometry::ackermann::AckermannReading`].
+    Ackermann(crate::odometry::ackermann::CsvAckermannColumns),
 }
 
 /// Config of the `csv` source.
@@ -232,6 +234,7 @@ impl SourceConfig for CsvSourceConfig {
                 CsvPayload::Pose(c) => rows!(c),
                 CsvPayload::Imu(c) => rows!(c),
                 CsvPayload::Heading(c) => rows!(c),
+                CsvPayload::Ackermann(c) => rows!(c),
             };
             Ok((items, table.skipped))
         });

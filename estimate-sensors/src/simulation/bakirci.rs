@@ -19,6 +19,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::motion_sensors::{AckermannSim, HeadingSim, ImuSim, OptionalMotionSensors};
 use super::sensors::{EncoderSim, GnssSim};
 use super::truth::PlanarTruth;
 use super::{ScenarioConfig, SimulatedDataset, SimulationError, non_negative, positive, rng};
@@ -95,6 +96,15 @@ pub struct StopAndGoScenario {
     /// The GNSS receiver.
     #[serde(default = "d_gnss")]
     pub gnss: GnssSim,
+    /// An IMU (off by default; see [`ImuSim`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub imu: Option<ImuSim>,
+    /// A heading / compass (off by default; see [`HeadingSim`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading: Option<HeadingSim>,
+    /// Ackermann speed + steering readings (off by default; see [`AckermannSim`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ackermann: Option<AckermannSim>,
 }
 
 fn d_length() -> f64 {
@@ -164,6 +174,9 @@ impl Default for StopAndGoScenario {
             wheel_base: d_wheel_base(),
             encoders: d_encoders(),
             gnss: d_gnss(),
+            imu: None,
+            heading: None,
+            ackermann: None,
         }
     }
 }
@@ -387,11 +400,18 @@ impl ScenarioConfig for StopAndGoScenario {
             .gnss
             .sample(&truth, &mut rng::for_sensor(seed, 1))
             .map_err(|e| e.within("gnss"))?;
+        let mut sensors = vec![wheels, fixes];
+        let optional = OptionalMotionSensors {
+            imu: self.imu.as_ref(),
+            heading: self.heading.as_ref(),
+            ackermann: self.ackermann.as_ref(),
+        };
+        sensors.extend(optional.sample(&truth, seed, 2)?);
         Ok(SimulatedDataset::merge(
             "bakirci_stop_and_go",
             seed,
             truth.to_trajectory()?,
-            vec![wheels, fixes],
+            sensors,
             Some(self.gnss.origin()),
         ))
     }

@@ -6,9 +6,12 @@ use nalgebra::Vector3;
 
 use crate::geodesy::Geodetic;
 use crate::gnss::{GnssFix, PositionEnu};
+use crate::heading::Heading;
+use crate::imu::ImuSample;
 use crate::ins::InsPose;
 use crate::laser::LaserScan;
 use crate::multi_robot::{InterRobotMeasurement, TeamOdometry};
+use crate::odometry::ackermann::AckermannReading;
 use crate::odometry::diff_drive::WheelReading;
 use crate::readers::OdometryPose;
 
@@ -41,6 +44,12 @@ pub enum SimPayload {
     TeamOdometry(TeamOdometry),
     /// An inter-robot measurement in a team scenario.
     InterRobot(InterRobotMeasurement),
+    /// An IMU sample (body rate and specific force, held until the next sample).
+    Imu(ImuSample),
+    /// A heading in its sensor's convention.
+    Heading(Heading),
+    /// An Ackermann speed and steering reading.
+    Ackermann(AckermannReading),
 }
 
 /// One simulated reading.
@@ -59,7 +68,8 @@ impl SimRecord {
     /// [`OdometryPose`], GNSS → [`PositionEnu`] (no covariance) or, with `geodetic_gnss`, the
     /// [`GnssFix`], INS → [`InsPose`], laser → [`LaserScan`], team odometry →
     /// [`TeamOdometry`], inter-robot → [`RelativeMeasurement`](crate::relative::RelativeMeasurement)
-    /// (the `relative_measurement` sensor's payload).
+    /// (the `relative_measurement` sensor's payload), IMU → [`ImuSample`], heading →
+    /// [`Heading`], Ackermann → [`AckermannReading`].
     pub fn to_measurement(&self, origin: Origin, geodetic_gnss: bool) -> Measurement {
         let (t, ch) = (self.stamp, self.channel.clone());
         match &self.payload {
@@ -81,6 +91,9 @@ impl SimRecord {
             SimPayload::InterRobot(m) => {
                 Measurement::new(t, ch, origin, m.to_relative_measurement())
             }
+            SimPayload::Imu(s) => Measurement::new(t, ch, origin, *s),
+            SimPayload::Heading(h) => Measurement::new(t, ch, origin, *h),
+            SimPayload::Ackermann(r) => Measurement::new(t, ch, origin, *r),
         }
     }
 }

@@ -21,6 +21,7 @@ use std::f64::consts::PI;
 
 use serde::{Deserialize, Serialize};
 
+use super::motion_sensors::{AckermannSim, HeadingSim, ImuSim, OptionalMotionSensors};
 use super::sensors::{EncoderSim, GnssSim};
 use super::truth::{Primitive, drive};
 use super::{ScenarioConfig, SimulatedDataset, SimulationError, non_negative, rng};
@@ -75,6 +76,15 @@ pub struct PPathScenario {
     /// The DGPS signal is lost for the last `outage_before_end` seconds of the path (0: never).
     #[serde(default = "d_outage")]
     pub outage_before_end: f64,
+    /// An IMU (off by default; see [`ImuSim`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub imu: Option<ImuSim>,
+    /// A heading / compass (off by default; see [`HeadingSim`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading: Option<HeadingSim>,
+    /// Ackermann speed + steering readings (off by default; see [`AckermannSim`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ackermann: Option<AckermannSim>,
 }
 
 fn d_stem() -> f64 {
@@ -146,6 +156,9 @@ impl Default for PPathScenario {
             encoders: d_encoders(),
             dgps: d_dgps(),
             outage_before_end: d_outage(),
+            imu: None,
+            heading: None,
+            ackermann: None,
         }
     }
 }
@@ -207,11 +220,18 @@ impl ScenarioConfig for PPathScenario {
         let fixes = dgps
             .sample(&truth, &mut rng::for_sensor(seed, 1))
             .map_err(|e| e.within("dgps"))?;
+        let mut sensors = vec![wheels, fixes];
+        let optional = OptionalMotionSensors {
+            imu: self.imu.as_ref(),
+            heading: self.heading.as_ref(),
+            ackermann: self.ackermann.as_ref(),
+        };
+        sensors.extend(optional.sample(&truth, seed, 2)?);
         Ok(SimulatedDataset::merge(
             "mirats_tur_p_path",
             seed,
             truth.to_trajectory()?,
-            vec![wheels, fixes],
+            sensors,
             Some(self.dgps.origin()),
         ))
     }

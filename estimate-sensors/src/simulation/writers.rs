@@ -10,6 +10,9 @@
 //! | odometry poses | `<channel>.csv`: `stamp_s,x_m,y_m,theta_rad,tv_mps,rv_radps` ([`CsvPoseColumns`](crate::readers::csv::CsvPoseColumns)), and `ODOM` lines of `carmen.clf` |
 //! | GNSS | `<channel>.nmea` (GGA + RMC with checksums, [`read_nmea`](crate::nmea::read_nmea)); `<channel>_enu.csv`: `stamp_s,east_m,north_m,up_m` ([`CsvEnuColumns`](crate::readers::csv::CsvEnuColumns)); `<channel>_fix.csv` in the robot_localization `gps_fix.csv` layout ([`parse_robot_localization_gps`](crate::readers::gps_files::parse_robot_localization_gps)) |
 //! | INS | `<channel>.csv`: `stamp_s,x_m,y_m,z_m,roll_rad,pitch_rad,yaw_rad` ([`CsvPoseColumns`](crate::readers::csv::CsvPoseColumns) with `theta = "yaw_rad"`) |
+//! | IMU | `<channel>.csv`: `stamp_s,gyro_{x,y,z}_radps,accel_{x,y,z}_mps2` ([`CsvImuColumns`](crate::imu::CsvImuColumns)) |
+//! | heading | `<channel>.csv`: `stamp_s,heading_rad` in the sensor's convention ([`CsvHeadingColumns`](crate::heading::CsvHeadingColumns)) |
+//! | Ackermann | `<channel>.csv`: `stamp_s,speed_mps,steering_rad,dt_s` ([`CsvAckermannColumns`](crate::odometry::ackermann::CsvAckermannColumns)) |
 //! | laser | `FLASER` lines of `carmen.clf` (181 beams over 180°, the reader's convention) or `ROBOTLASER1` for other geometries ([`read_carmen`](crate::readers::carmen::read_carmen)); no return is written as the scan's `range_max` |
 //!
 //! Numbers are written with Rust's shortest round-trip formatting, so the CSV and TUM values
@@ -389,6 +392,77 @@ pub fn write_dataset(data: &SimulatedDataset, dir: &Path) -> Result<Manifest, Wr
                     name,
                     "csv",
                     "INS pose, Balakirsky eqs. 1-4 (CsvPoseColumns, theta = \"yaw_rad\")",
+                    n,
+                ));
+            }
+            SimPayload::Imu(_) => {
+                let name = format!("{channel}.csv");
+                let n = csv_file(
+                    dir,
+                    &name,
+                    "stamp_s,gyro_x_radps,gyro_y_radps,gyro_z_radps,accel_x_mps2,accel_y_mps2,accel_z_mps2",
+                    recs.iter().copied(),
+                    |r, w| {
+                        if let SimPayload::Imu(s) = &r.payload {
+                            let (g, a) = (s.gyro, s.accel);
+                            writeln!(
+                                w,
+                                "{},{},{},{},{},{},{}",
+                                r.stamp, g.x, g.y, g.z, a.x, a.y, a.z
+                            )?;
+                            return Ok(true);
+                        }
+                        Ok(false)
+                    },
+                )?;
+                files.push(file(
+                    name,
+                    "csv",
+                    "IMU samples, body rate [rad/s] and specific force [m/s²], each held until the next (CsvImuColumns)",
+                    n,
+                ));
+            }
+            SimPayload::Heading(_) => {
+                let name = format!("{channel}.csv");
+                let n = csv_file(
+                    dir,
+                    &name,
+                    "stamp_s,heading_rad",
+                    recs.iter().copied(),
+                    |r, w| {
+                        if let SimPayload::Heading(h) = &r.payload {
+                            writeln!(w, "{},{}", r.stamp, h.angle)?;
+                            return Ok(true);
+                        }
+                        Ok(false)
+                    },
+                )?;
+                files.push(file(
+                    name,
+                    "csv",
+                    "headings [rad] in the scenario's convention (CsvHeadingColumns)",
+                    n,
+                ));
+            }
+            SimPayload::Ackermann(_) => {
+                let name = format!("{channel}.csv");
+                let n = csv_file(
+                    dir,
+                    &name,
+                    "stamp_s,speed_mps,steering_rad,dt_s",
+                    recs.iter().copied(),
+                    |r, w| {
+                        if let SimPayload::Ackermann(a) = &r.payload {
+                            writeln!(w, "{},{},{},{}", r.stamp, a.speed, a.steering, a.dt)?;
+                            return Ok(true);
+                        }
+                        Ok(false)
+                    },
+                )?;
+                files.push(file(
+                    name,
+                    "csv",
+                    "Ackermann speed [m/s] and steering [rad] held over dt since the previous row (CsvAckermannColumns)",
                     n,
                 ));
             }
