@@ -123,8 +123,7 @@ fn the_ekf_does_not_apply_gauss_markov_gnss_chains() {
     let err = Runner::from_str(&text, ConfigFormat::Toml, context())
         .unwrap()
         .run()
-        .err()
-        .expect("the replay cannot place the chained factor");
+        .expect_err("the replay cannot place the chained factor");
     println!("gauss_markov, max_lag = 2: {err}");
     assert!(
         matches!(err, estimate_core::RunError::Estimator { .. }),

@@ -339,7 +339,7 @@ pub fn days_from_civil(y: i64, m: u32, d: u32) -> i64 {
     era * 146_097 + doe - 719_468
 }
 
-fn field<'a>(data: &'a str, i: usize) -> &'a str {
+fn field(data: &str, i: usize) -> &str {
     data.split(',').nth(i).unwrap_or("")
 }
 

@@ -18,6 +18,9 @@ use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
 const SAMPLES: usize = 20_000;
+
+/// A ground-truth state of any type.
+type Truth = Box<dyn estimate_manifold::DynManifold>;
 const STAMP: f64 = 3.0;
 
 /// The factor a sensor makes for `m` on a state at `STAMP` whose estimate is `truth`, and the
@@ -105,12 +108,7 @@ fn heading_config(convention: HeadingConvention, decl: f64, state: HeadingState)
 #[test]
 fn heading_sampler_matches_the_heading_factor() {
     let rot = SO3::from_rpy(0.3, -0.2, 3.1);
-    let cases: [(
-        &str,
-        HeadingConfig,
-        Box<dyn estimate_manifold::DynManifold>,
-        f64,
-    ); 3] = [
+    let cases: [(&str, HeadingConfig, Truth, f64); 3] = [
         (
             "heading compass se2 (yaw near the seam)",
             heading_config(HeadingConvention::Compass, -12.5, HeadingState::Se2),
@@ -189,17 +187,16 @@ fn pose_prior_sampler_matches_the_prior_factor() {
         let mut claimed = None;
         let residuals: Vec<DVector<f64>> = (0..SAMPLES)
             .map(|_| {
-                let (config, truth): (PosePriorConfig, Box<dyn estimate_manifold::DynManifold>) =
-                    match state {
-                        PriorState::Se2 => (
-                            se2.sample_se2(&truth2, &mut rng).unwrap(),
-                            Box::new(Erased(truth2)),
-                        ),
-                        _ => (
-                            se3.sample_se3(&truth3, &mut rng).unwrap(),
-                            Box::new(Erased(truth3)),
-                        ),
-                    };
+                let (config, truth): (PosePriorConfig, Truth) = match state {
+                    PriorState::Se2 => (
+                        se2.sample_se2(&truth2, &mut rng).unwrap(),
+                        Box::new(Erased(truth2)),
+                    ),
+                    _ => (
+                        se3.sample_se3(&truth3, &mut rng).unwrap(),
+                        Box::new(Erased(truth3)),
+                    ),
+                };
                 let mut sensor = build(&config);
                 let (r, f) = residual_at_truth(sensor.as_mut(), &m, truth.as_ref());
                 claimed.get_or_insert_with(|| claimed_covariance(f.as_ref()));
@@ -221,12 +218,7 @@ fn position_prior_sampler_matches_the_position_factor() {
     let truth = [10.0, 4.0, -2.0];
     let rot = SO3::from_rpy(0.2, 0.1, -1.0);
     let t = Vector3::from(truth);
-    let cases: [(
-        &str,
-        PriorState,
-        Vec<f64>,
-        Box<dyn estimate_manifold::DynManifold>,
-    ); 3] = [
+    let cases: [(&str, PriorState, Vec<f64>, Truth); 3] = [
         (
             "position prior se2",
             PriorState::Se2,

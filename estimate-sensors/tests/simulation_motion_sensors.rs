@@ -92,7 +92,8 @@ fn records<'a>(d: &'a SimulatedDataset, channel: &'a str) -> Vec<&'a SimRecord> 
 #[test]
 fn off_by_default_reproducible_and_independent_of_the_other_sensors() {
     let (bakirci, mirats) = with_motion_sensors();
-    let pairs: [(Box<dyn ScenarioConfig>, Box<dyn ScenarioConfig>, [&str; 2]); 2] = [
+    type Scenario = Box<dyn ScenarioConfig>;
+    let pairs: [(Scenario, Scenario, [&str; 2]); 2] = [
         (
             Box::new(StopAndGoScenario::default()),
             Box::new(bakirci),

@@ -66,13 +66,13 @@ pub struct ImuSim {
     pub gravity: f64,
 }
 
+/// Per sample interval: body rate [rad/s] and ENU acceleration [m/s²].
+type Motion = Vec<(Vector3<f64>, Vector3<f64>)>;
+
 impl ImuSim {
     /// The per-interval motion `(ω_k, a_k)` along `truth` decimated by `step`, and the first
     /// state's velocity (see the type docs).
-    fn motion(
-        truth: &PlanarTruth,
-        step: usize,
-    ) -> (Vec<(Vector3<f64>, Vector3<f64>)>, Vector3<f64>) {
+    fn motion(truth: &PlanarTruth, step: usize) -> (Motion, Vector3<f64>) {
         let dt = step as f64 / truth.rate_hz;
         let poses: Vec<_> = truth.poses.iter().step_by(step).collect();
         let n = poses.len();
