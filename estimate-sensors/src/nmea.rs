@@ -5,7 +5,7 @@
 //! a bad sentence is reported as [`ReaderError::Parse`] with its line, the failing field and the
 //! reason, and the [`OnError`] policy decides whether the log fails or the line is skipped (and
 //! kept in [`NmeaLog::skipped`]). Talker ids are not checked (`GP`, `GN`, `GL`, ... all accepted);
-//! other sentence types the crate knows (GSV, VTG, ...) are checksum-verified and otherwise
+//! other sentence types (GSV, VTG, proprietary `$P...`, ...) are checksum-verified and otherwise
 //! ignored. What this module adds to the crate is listed at [`parse_sentence`].
 //!
 //! Fixes: each GGA with fix quality ≥ 1 gives a [`GnssFix`] with ellipsoidal height =
@@ -432,8 +432,9 @@ fn rmc(sentence: NmeaSentence<'_>) -> Result<Rmc, SentenceError> {
 /// given), sentences without a checksum when `require_checksum` is false (the crate always
 /// wants one), minutes below 60 and latitudes/longitudes within range, GGA fix quality 9
 /// (SBAS), and the fields a fix needs (time, position, RMC date). Sentence types the crate
-/// knows but this reader does not use (GSV, VTG, ...) are [`Sentence::Other`]; types it does
-/// not know (proprietary `$P...` ones other than `PGRMZ`) are `address` errors.
+/// knows but this reader does not use (GSV, VTG, ...) are [`Sentence::Other`], and so are
+/// well-formed sentences of types it does not know (proprietary `$P...` ones such as `PGRME` or
+/// `PUBX`), checksum-verified here; a malformed address is an `address` error.
 ///
 /// # Example
 ///
@@ -463,7 +464,10 @@ pub fn parse_sentence(s: &str, require_checksum: bool) -> Result<Sentence, Sente
         placeholder = format!("{s}*00");
         &placeholder
     };
-    let sentence = parse_nmea_sentence(framed).map_err(|e| frame_error(framed, &e))?;
+    let sentence = match parse_nmea_sentence(framed) {
+        Ok(sentence) => sentence,
+        Err(e) => return other_type(framed, has_checksum).unwrap_or(Err(frame_error(framed, &e))),
+    };
     let computed = sentence.calc_checksum();
     if has_checksum && sentence.checksum != computed {
         return Err(bad(
@@ -499,6 +503,41 @@ pub fn parse_sentence(s: &str, require_checksum: bool) -> Result<Sentence, Sente
         }
         _ => Ok(Sentence::Other),
     }
+}
+
+/// A sentence whose type the `nmea` crate does not frame (proprietary `$P...` sentences such as
+/// `PGRME` or `PUBX`, and standard types it does not list) but whose frame is well formed: an
+/// address of a talker + a three-letter type (5 characters) or `P` + a manufacturer code and a
+/// type (at least 4), upper-case letters and digits, then `,` or `*`. It is checksum-verified
+/// here (the XOR of the bytes between `$` and `*`, as NMEA 0183 defines it: the crate computes it only
+/// for the sentences it frames) and otherwise ignored, as the types the crate knows but this
+/// reader does not use. `None` when the address is not such an address (the crate's error
+/// stands).
+fn other_type(framed: &str, has_checksum: bool) -> Option<Result<Sentence, SentenceError>> {
+    let body = framed.strip_prefix('$')?;
+    let (content, given) = body.rsplit_once('*')?;
+    let address = content.split(',').next()?;
+    let well_formed = address
+        .bytes()
+        .all(|b| b.is_ascii_uppercase() || b.is_ascii_digit());
+    let standard = address.len() == 5 && !address.starts_with('P');
+    let proprietary = address.len() >= 4 && address.starts_with('P');
+    if !well_formed || !(standard || proprietary) {
+        return None;
+    }
+    if !has_checksum {
+        return Some(Ok(Sentence::Other));
+    }
+    let computed = content.bytes().fold(0u8, |c, b| c ^ b);
+    Some(match u8::from_str_radix(given, 16) {
+        Ok(g) if given.len() == 2 && g == computed => Ok(Sentence::Other),
+        Ok(_) => Err(bad(
+            "checksum",
+            format!("*{computed:02X} (computed)"),
+            &format!("*{given}"),
+        )),
+        Err(_) => Err(bad("checksum", "two hex digits after `*`", given)),
+    })
 }
 
 /// Read an NMEA log file (see [`parse_nmea`]).

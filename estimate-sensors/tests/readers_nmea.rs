@@ -193,3 +193,31 @@ fn rmc_only_log_gives_fixes_without_altitude() {
     assert_eq!(log.fixes.len(), 1);
     assert!(log.fixes[0].fix.alt.is_nan() && !log.fixes[0].fix.has_alt());
 }
+
+#[test]
+fn proprietary_and_unlisted_sentences_are_checksum_verified_and_ignored() {
+    // Garmin's PGRME, u-blox's PUBX and a standard type the nmea crate does not list (XDR):
+    // ignored when the checksum holds, an error naming the checksum when it does not, and the
+    // fix of the log is still read.
+    let sum = |body: &str| format!("${body}*{:02X}", body.bytes().fold(0u8, |a, b| a ^ b));
+    let gga = sum("GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,");
+    let others = [
+        sum("PGRME,15.0,M,45.0,M,25.0,M"),
+        sum("PUBX,00,081350.00,4717.113210,N,00833.915187,E,546.589,G3,2.1,2.0,0.007,77.52"),
+        sum("GPXDR,C,19.5,C,AIRT"),
+    ];
+    for s in &others {
+        assert!(
+            matches!(parse_sentence(s, true), Ok(Sentence::Other)),
+            "{s}: {:?}",
+            parse_sentence(s, true)
+        );
+        let corrupted = s.replacen('*', ",0*", 1);
+        let e = parse_sentence(&corrupted, true).unwrap_err();
+        assert_eq!(e.field, "checksum", "{corrupted}: {e:?}");
+    }
+    let text = format!("{}\n{gga}\n{}\n", others[0], others[1]);
+    let log = parse_nmea(&text, "mixed.nmea", &NmeaOptions::default()).unwrap();
+    assert_eq!(log.fixes.len(), 1);
+    assert!(log.skipped.is_empty());
+}
