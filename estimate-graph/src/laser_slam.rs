@@ -313,7 +313,7 @@ impl Sensor for LaserSlamSensor {
             (Some(a), Some(b)) => Some(a.inverse().compose(&b)),
             _ => None,
         };
-        let tracked = self.tracker.track(points.clone(), odom_rel);
+        let tracked = self.tracker.track_odometry(points.clone(), self.odom);
         let Some(last) = self.last.take() else {
             let start = ctx
                 .current()
@@ -345,12 +345,13 @@ impl Sensor for LaserSlamSensor {
             }
             Err(_) => {
                 self.failures += 1;
+                // The increment of a failed match is the odometry guess.
                 match (self.config.fallback_sigma, odom_rel) {
-                    (Some(s), Some(rel)) => {
+                    (Some(s), Some(_)) => {
                         out = out.with_factor(self.factor(
                             last.key,
                             key,
-                            rel,
+                            tracked.increment,
                             Self::diag(s),
                             "laser_odometry_fallback",
                         )?);

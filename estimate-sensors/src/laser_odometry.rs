@@ -15,7 +15,8 @@
 //!
 //! When `odom_channel` is set, the sensor also consumes the [`OdometryPose`] payloads of that
 //! channel: the relative odometry pose between the two scans (latest odometry pose at or before
-//! each scan, a zero-order hold) is ICP's initial guess, and the keyframe thresholds
+//! each scan, a zero-order hold, anchored where the odometry last changed so stale readings are
+//! not counted twice: [`KeyframeTracker::track_odometry`]) is ICP's initial guess, and the keyframe thresholds
 //! (`min_translation`, `min_rotation`) skip scans taken before the odometry moved enough.
 //!
 //! A typed match failure ([`MatchError`]: degenerate geometry, too few correspondences, no
@@ -320,7 +321,7 @@ impl Sensor for LaserOdometrySensor {
             if let Ok(x) = ctx.current().get::<SE2, 3>(key) {
                 self.dead_reckoned = *x;
             }
-            let _ = self.tracker.track(scan.points(), None);
+            let _ = self.tracker.track_odometry(scan.points(), self.odom);
             self.last = Some(Previous {
                 key,
                 odom: self.odom,
@@ -336,7 +337,7 @@ impl Sensor for LaserOdometrySensor {
             .get::<SE2, 3>(last.key)
             .copied()
             .unwrap_or(self.dead_reckoned);
-        let tracked = self.tracker.track(scan.points(), odom_rel);
+        let tracked = self.tracker.track_odometry(scan.points(), self.odom);
         let increment = tracked.increment;
         match tracked.alignment {
             Ok(al) => {
@@ -360,7 +361,8 @@ impl Sensor for LaserOdometrySensor {
                     MatchError::NotConverged { .. } => self.counts.not_converged += 1,
                     MatchError::InvalidInput(_) => self.counts.invalid += 1,
                 }
-                if let (Some(s), Some(rel)) = (self.config.fallback_sigma, odom_rel) {
+                // The increment of a failed match is the odometry guess.
+                if let (Some(s), Some(_)) = (self.config.fallback_sigma, odom_rel) {
                     let cov = Matrix3::from_diagonal(&nalgebra::Vector3::new(
                         s[0] * s[0],
                         s[1] * s[1],
@@ -369,7 +371,7 @@ impl Sensor for LaserOdometrySensor {
                     out = out.with_factor(self.factor(
                         last.key,
                         key,
-                        rel,
+                        increment,
                         cov,
                         "laser_odometry_fallback",
                     )?);

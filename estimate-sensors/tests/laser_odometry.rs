@@ -244,3 +244,69 @@ fn keyframe_matching_drifts_less_than_scan_to_scan() {
     );
     assert!(keyframe.1 < scan.1 && local.1 < scan.1);
 }
+
+/// Odometry that lags the laser: the reading repeats for a few scans, then jumps by the whole
+/// motion (as in the MIT-CSAIL log). `track_odometry` must not count that motion twice.
+#[test]
+fn stale_odometry_is_not_counted_twice() {
+    use estimate_sensors::laser_odometry::{KeyframeTracker, TrackerConfig};
+    let poses: Vec<SE2> = (0..40)
+        .map(|i| {
+            let s = i as f64;
+            SE2::new(-2.0 + 0.1 * s, -0.6 + 0.02 * s, 0.05 * s)
+        })
+        .collect();
+    // Stale on scans 10..16 and 25..28: the reading of the last fresh scan.
+    let fresh = |i: usize| match i {
+        10..16 => 9,
+        25..28 => 24,
+        _ => i,
+    };
+    let mut sim = LaserSim::new(World::room_with_furniture(), LaserConfig::default(), 5).unwrap();
+    let mut tracker = KeyframeTracker::new(TrackerConfig {
+        keyframe_translation: 0.3,
+        keyframe_rotation: 0.2,
+        local_map_keyframes: 3,
+        ..TrackerConfig::default()
+    });
+    for (i, p) in poses.iter().enumerate() {
+        let t = tracker.track_odometry(sim.scan_points(p), Some(poses[fresh(i)]));
+        if i == 0 {
+            continue;
+        }
+        let truth = poses[i - 1].inverse().compose(p);
+        let e = truth.inverse().compose(&t.increment);
+        assert!(
+            t.alignment.is_ok() && e.x().hypot(e.y()) < 0.02 && e.theta().abs() < 0.01,
+            "scan {i}: increment {} vs truth {truth} ({:?})",
+            t.increment,
+            t.alignment.err()
+        );
+    }
+}
+
+/// A robot standing still for many scans (stale odometry, constant-velocity guesses): the
+/// tracked poses stay on the group (unit rotation), where unnormalised compositions drifted
+/// geometrically and broke the tracker after about forty scans.
+#[test]
+fn long_standstill_keeps_unit_rotations() {
+    use estimate_sensors::laser_odometry::{KeyframeTracker, TrackerConfig};
+    let p = SE2::new(0.3, -0.2, 0.4);
+    let mut sim = LaserSim::new(World::room_with_furniture(), LaserConfig::default(), 9).unwrap();
+    let mut tracker = KeyframeTracker::new(TrackerConfig {
+        keyframe_translation: 0.3,
+        keyframe_rotation: 0.2,
+        local_map_keyframes: 3,
+        ..TrackerConfig::default()
+    });
+    for i in 0..120 {
+        let t = tracker.track_odometry(sim.scan_points(&p), Some(SE2::new(5.0, 1.0, -2.0)));
+        for q in [t.pose, t.increment] {
+            let r = q.rotation();
+            let norm = r.cos().hypot(r.sin());
+            assert!((norm - 1.0).abs() < 1e-12, "scan {i}: |R| = {norm}");
+        }
+        assert!(i == 0 || t.alignment.is_ok(), "scan {i}: {:?}", t.alignment);
+        assert!(t.pose.x().hypot(t.pose.y()) < 0.05, "scan {i}: {}", t.pose);
+    }
+}

@@ -16,6 +16,17 @@
 //! covariance of `Z_{k,j}` (a right perturbation of `Z_{k,j}` is the same right perturbation of
 //! the increment); the error of `Z_{k,p}`, which is mostly shared with `Z_{k,j}`, is left out,
 //! which is the conservative choice (the increment is more certain than `Z_{k,j}`).
+//!
+//! [`KeyframeTracker::track_odometry`] takes the latest wheel-odometry *pose* instead of an
+//! increment and copes with stale odometry: a log's odometry can lag the laser and arrive in
+//! bursts (in the MIT-CSAIL log 87 of the 1 987 FLASER lines repeat the previous line's odometry
+//! pose, once 32 in a row, and the next pose then holds the whole motion at once). Taking the
+//! increment between consecutive readings counts that motion twice: the laser already tracked
+//! it during the stale scans, and the odometry then adds it again as the guess of one scan, far
+//! outside the ICP basin. So the guess is anchored: `X_p⁻¹ X_a O_a⁻¹ O_j`, with `a` the scan where
+//! the odometry took its previous value `O_a` (the previous scan when the odometry is fresh, which
+//! is the plain increment `O_p⁻¹ O_j`), and while the reading repeats exactly, the previous
+//! scan's matched increment (constant velocity).
 
 use std::collections::VecDeque;
 
@@ -136,6 +147,21 @@ pub struct KeyframeTracker {
     reference: Vec<Point2<f64>>,
     /// Pose of the previous scan in the current keyframe's frame.
     previous: SE2,
+    /// [`Self::track_odometry`]'s state.
+    odometry: Option<OdometryAnchor>,
+}
+
+/// The odometry anchor of [`KeyframeTracker::track_odometry`].
+#[derive(Debug, Clone, Copy)]
+struct OdometryAnchor {
+    /// Tracker-frame pose of the scan where the odometry took its current value.
+    pose: SE2,
+    /// That value.
+    odometry: SE2,
+    /// Tracker-frame pose of the previous scan.
+    previous_pose: SE2,
+    /// The previous scan's increment.
+    previous_increment: SE2,
 }
 
 impl core::fmt::Debug for KeyframeTracker {
@@ -157,6 +183,7 @@ impl KeyframeTracker {
             keyframes: VecDeque::new(),
             reference: Vec::new(),
             previous: SE2::identity(),
+            odometry: None,
         }
     }
 
@@ -190,9 +217,11 @@ impl KeyframeTracker {
             .previous
             .compose(&odometry.unwrap_or_else(SE2::identity));
         let alignment = self.matcher.align(&self.reference, &points, &guess);
-        let in_keyframe = alignment.as_ref().map_or(guess, |a| a.pose);
-        let increment = self.previous.inverse().compose(&in_keyframe);
-        let pose = kf_pose.compose(&in_keyframe);
+        // Renormalised: the poses feed back into the next guesses, so the rounding drift of the
+        // rotation's unit complex number would otherwise grow geometrically.
+        let in_keyframe = alignment.as_ref().map_or(guess, |a| a.pose).normalized();
+        let increment = self.previous.inverse().compose(&in_keyframe).normalized();
+        let pose = kf_pose.compose(&in_keyframe).normalized();
         // A failed match makes the scan the keyframe (the freshest data to match against).
         let moved = in_keyframe.x().hypot(in_keyframe.y()) >= self.config.keyframe_translation
             || in_keyframe.theta().abs() >= self.config.keyframe_rotation;
@@ -213,6 +242,40 @@ impl KeyframeTracker {
         }
     }
 
+    /// Track one scan given the latest odometry pose `odometry` (any fixed odometry frame) instead
+    /// of an increment: the guess is anchored where the odometry last changed, and a reading that
+    /// repeats the previous scan's exactly (stale) gives the previous increment as the guess. See
+    /// the [module docs](self). Without odometry the guess is the identity, as in
+    /// [`Self::track`]; do not mix the two methods on one tracker.
+    pub fn track_odometry(&mut self, points: Vec<Point2<f64>>, odometry: Option<SE2>) -> Tracked {
+        let guess = match (odometry, self.odometry) {
+            (Some(o), Some(a)) if same_pose(&o, &a.odometry) => Some(a.previous_increment),
+            (Some(o), Some(a)) => Some(
+                a.previous_pose
+                    .inverse()
+                    .compose(&a.pose)
+                    .compose(&a.odometry.inverse().compose(&o))
+                    .normalized(),
+            ),
+            _ => None,
+        };
+        let tracked = self.track(points, guess);
+        self.odometry = odometry.map(|o| match self.odometry {
+            Some(a) if same_pose(&o, &a.odometry) => OdometryAnchor {
+                previous_pose: tracked.pose,
+                previous_increment: tracked.increment,
+                ..a
+            },
+            _ => OdometryAnchor {
+                pose: tracked.pose,
+                odometry: o,
+                previous_pose: tracked.pose,
+                previous_increment: tracked.increment,
+            },
+        });
+        tracked
+    }
+
     fn push_keyframe(&mut self, pose: SE2, points: Vec<Point2<f64>>) {
         self.keyframes.push_back(Keyframe { pose, points });
         while self.keyframes.len() > self.config.local_map_keyframes {
@@ -231,6 +294,11 @@ impl KeyframeTracker {
                 .extend(kf.points.iter().map(|p| Point2::from(t.act(&p.coords))));
         }
     }
+}
+
+/// Whether two odometry readings are the same value (a stale reading is repeated bit for bit).
+fn same_pose(a: &SE2, b: &SE2) -> bool {
+    a.x() == b.x() && a.y() == b.y() && a.theta() == b.theta()
 }
 
 /// `cov` of the right perturbation of `a` carried to the right perturbation of `a · b`:

@@ -446,7 +446,8 @@ impl ScanMatcher for PointToLineIcp {
             )?,
         };
         Ok(Alignment {
-            pose,
+            // Unit rotation: the guess may carry the rounding drift of a chain of compositions.
+            pose: pose.normalized(),
             covariance,
             iterations,
             rms: (pass.ss_plain / pass.n as f64).sqrt(),

@@ -230,7 +230,8 @@ impl ScanMatcher for PointToPointIcp {
         let eig = check_degeneracy(&h_geo, rms_radius(current), cfg.degeneracy_ratio)?;
         let covariance = hessian_covariance(&h, ss, 2 * n)?;
         Ok(Alignment {
-            pose,
+            // Unit rotation: the guess may carry the rounding drift of a chain of compositions.
+            pose: pose.normalized(),
             covariance,
             iterations,
             rms: (ss_plain / n as f64).sqrt(),
