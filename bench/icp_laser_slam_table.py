@@ -26,8 +26,10 @@ ENV = dict(os.environ)
 BIN = [os.environ.get("ESTIMATE_BIN") or os.path.join(
     os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target")), "release", "estimate")]
 # Kümmerle et al. (2009), "On measuring the accuracy of SLAM algorithms", graph-SLAM column
-# (trans [m] mean ± std, rot [deg] mean ± std), as quoted in the task (not re-checked against
-# the paper's text, which is not in this repository).
+# (trans [m] mean ± std, rot [deg] mean ± std). The translational values agree with the table
+# as a secondary source quotes it (scan matching / RBPF / graph mapping: Intel 0.031 ± 0.026,
+# ACES 0.044 ± 0.044, MIT CSAIL 0.004 ± 0.009); the rotational ones are not re-checked (the
+# paper's text is not in this repository).
 PUBLISHED = {
     "intel": (0.031, 0.026, 1.3, 4.7),
     "aces": (0.044, 0.044, 0.4, 0.4),
