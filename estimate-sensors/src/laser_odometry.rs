@@ -15,9 +15,10 @@
 //!
 //! When `odom_channel` is set, the sensor also consumes the [`OdometryPose`] payloads of that
 //! channel: the relative odometry pose between the two scans (latest odometry pose at or before
-//! each scan, a zero-order hold, anchored where the odometry last changed so stale readings are
-//! not counted twice: [`KeyframeTracker::track_odometry`]) is ICP's initial guess, and the keyframe thresholds
-//! (`min_translation`, `min_rotation`) skip scans taken before the odometry moved enough.
+//! each scan, a zero-order hold; with `anchor_stale_odometry`, anchored where the odometry last
+//! changed so stale readings are not counted twice: [`KeyframeTracker::track_odometry`]) is ICP's
+//! initial guess, and the keyframe thresholds (`min_translation`, `min_rotation`) skip scans
+//! taken before the odometry moved enough.
 //!
 //! A typed match failure ([`MatchError`]: degenerate geometry, too few correspondences, no
 //! convergence, bad input) never produces a laser factor. The new state gets the odometry-only
@@ -73,6 +74,7 @@ pub const DEFAULT_COVARIANCE_FLOOR: [f64; 3] = [0.01, 0.01, 0.0035];
 /// keyframe_translation = 0.5       # scan-to-keyframe: new keyframe after 0.5 m or 0.35 rad
 /// keyframe_rotation = 0.35         # (both 0, the default: scan-to-scan)
 /// local_map_keyframes = 3          # reference = the last 3 keyframes (default 1)
+/// anchor_stale_odometry = false    # true for odometry that repeats stale readings, then jumps
 /// odom_channel = "odom"            # optional: ICP initial guess and keyframe test
 /// min_translation = 0.0            # skip thresholds [m], [rad] (need odom_channel)
 /// min_rotation = 0.0
@@ -103,6 +105,10 @@ pub struct LaserOdometryConfig {
     /// Keyframes in the local map matched against ([`TrackerConfig::local_map_keyframes`]).
     #[serde(default = "one")]
     pub local_map_keyframes: usize,
+    /// Anchor the odometry guess where the reading last changed, for stale odometry that
+    /// repeats and then jumps ([`TrackerConfig::anchor_stale_odometry`]; default `false`).
+    #[serde(default)]
+    pub anchor_stale_odometry: bool,
     /// Skipping: with odometry, a scan is matched only once the odometry translated
     /// at least this far [m] (or rotated `min_rotation`) since the previous key scan; other scans
     /// are skipped (no state). 0 (default) matches every scan.
@@ -399,6 +405,7 @@ impl LaserOdometryConfig {
             keyframe_translation: self.keyframe_translation,
             keyframe_rotation: self.keyframe_rotation,
             local_map_keyframes: self.local_map_keyframes,
+            anchor_stale_odometry: self.anchor_stale_odometry,
         }
     }
 
@@ -456,6 +463,7 @@ submit_plugin!(
         keyframe_translation: 0.0,
         keyframe_rotation: 0.0,
         local_map_keyframes: 1,
+        anchor_stale_odometry: false,
         min_translation: 0.0,
         min_rotation: 0.0,
         covariance_floor: DEFAULT_COVARIANCE_FLOOR,

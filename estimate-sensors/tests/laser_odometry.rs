@@ -246,7 +246,8 @@ fn keyframe_matching_drifts_less_than_scan_to_scan() {
 }
 
 /// Odometry that lags the laser: the reading repeats for a few scans, then jumps by the whole
-/// motion (as in the MIT-CSAIL log). `track_odometry` must not count that motion twice.
+/// motion (as in the MIT-CSAIL log). With `anchor_stale_odometry`, `track_odometry` must not
+/// count that motion twice.
 #[test]
 fn stale_odometry_is_not_counted_twice() {
     use estimate_sensors::laser_odometry::{KeyframeTracker, TrackerConfig};
@@ -267,6 +268,7 @@ fn stale_odometry_is_not_counted_twice() {
         keyframe_translation: 0.3,
         keyframe_rotation: 0.2,
         local_map_keyframes: 3,
+        anchor_stale_odometry: true,
         ..TrackerConfig::default()
     });
     for (i, p) in poses.iter().enumerate() {
@@ -297,6 +299,7 @@ fn long_standstill_keeps_unit_rotations() {
         keyframe_translation: 0.3,
         keyframe_rotation: 0.2,
         local_map_keyframes: 3,
+        anchor_stale_odometry: true,
         ..TrackerConfig::default()
     });
     for i in 0..120 {
@@ -308,5 +311,51 @@ fn long_standstill_keeps_unit_rotations() {
         }
         assert!(i == 0 || t.alignment.is_ok(), "scan {i}: {:?}", t.alignment);
         assert!(t.pose.x().hypot(t.pose.y()) < 0.05, "scan {i}: {}", t.pose);
+    }
+}
+
+/// Without `anchor_stale_odometry` (the default) the guess is the increment between consecutive
+/// readings: a repeated reading guesses no motion. Empty scans make every match fail, so each
+/// reported increment is the guess itself.
+#[test]
+fn default_guess_is_the_reading_increment() {
+    use estimate_sensors::laser_odometry::{KeyframeTracker, TrackerConfig};
+    let readings = [
+        SE2::new(0.0, 0.0, 0.0),
+        SE2::new(0.1, 0.0, 0.05),
+        SE2::new(0.1, 0.0, 0.05),
+        SE2::new(0.3, 0.02, 0.1),
+    ];
+    for anchor in [false, true] {
+        let mut tracker = KeyframeTracker::new(TrackerConfig {
+            anchor_stale_odometry: anchor,
+            ..TrackerConfig::default()
+        });
+        let increments: Vec<SE2> = readings
+            .iter()
+            .map(|o| {
+                let t = tracker.track_odometry(Vec::new(), Some(*o));
+                assert!(t.alignment.is_err());
+                t.increment
+            })
+            .collect();
+        for i in 1..readings.len() {
+            let plain = readings[i - 1].inverse().compose(&readings[i]);
+            // Anchored, the repeated reading guesses the previous increment (constant
+            // velocity), and the next one the motion since the anchor less what was tracked.
+            let expected = match (anchor, i) {
+                (true, 2) => increments[1],
+                (true, 3) => increments[2]
+                    .inverse()
+                    .compose(&readings[1].inverse().compose(&readings[3])),
+                _ => plain,
+            };
+            let e = expected.inverse().compose(&increments[i]);
+            assert!(
+                e.x().hypot(e.y()) < 1e-12 && e.theta().abs() < 1e-12,
+                "anchor {anchor}, scan {i}: {} vs {expected}",
+                increments[i]
+            );
+        }
     }
 }

@@ -17,16 +17,25 @@
 //! the increment); the error of `Z_{k,p}`, which is mostly shared with `Z_{k,j}`, is left out,
 //! which is the conservative choice (the increment is more certain than `Z_{k,j}`).
 //!
-//! [`KeyframeTracker::track_odometry`] takes the latest wheel-odometry *pose* instead of an
-//! increment and copes with stale odometry: a log's odometry can lag the laser and arrive in
-//! bursts (in the MIT-CSAIL log 87 of the 1 987 FLASER lines repeat the previous line's odometry
-//! pose, once 32 in a row, and the next pose then holds the whole motion at once). Taking the
-//! increment between consecutive readings counts that motion twice: the laser already tracked
-//! it during the stale scans, and the odometry then adds it again as the guess of one scan, far
-//! outside the ICP basin. So the guess is anchored: `X_p⁻¹ X_a O_a⁻¹ O_j`, with `a` the scan where
-//! the odometry took its previous value `O_a` (the previous scan when the odometry is fresh, which
-//! is the plain increment `O_p⁻¹ O_j`), and while the reading repeats exactly, the previous
-//! scan's matched increment (constant velocity).
+//! [`KeyframeTracker::track_odometry`] takes the latest wheel-odometry *pose* `O_j` instead of an
+//! increment. By default its guess is the increment between consecutive readings, `O_p⁻¹ O_j`.
+//! With [`TrackerConfig::anchor_stale_odometry`] it copes with stale odometry: odometry embedded
+//! in the laser lines can repeat and then jump (in the MIT-CSAIL log 87 of the 1 987 FLASER lines
+//! repeat the previous line's odometry pose, once 32 in a row, and the next pose then holds the
+//! whole motion at once). Taking the increment between consecutive readings counts that motion
+//! twice: the laser already tracked it during the stale scans, and the odometry then adds it
+//! again as the guess of one scan, far outside the ICP basin. So the guess is anchored:
+//! `X_p⁻¹ X_a O_a⁻¹ O_j`, with `a` the scan where the odometry took its previous value `O_a` (the
+//! previous scan when the odometry is fresh, which is the plain increment `O_p⁻¹ O_j`), and while
+//! the reading repeats exactly, the previous scan's matched increment (constant velocity).
+//!
+//! The anchoring is an option, off by default, because a repeated reading is not always stale:
+//! with odometry on its own channel (the Intel and ACES logs' ODOM lines) most repeats are a
+//! robot standing still (ACES: 2 561 of 7 374 scans), where the zero increment is the right
+//! guess and a constant-velocity one is not, and the rest are one missing ODOM line between two
+//! scans, which the next reading's increment makes up for. Measured with the laser SLAM
+//! pipelines (bench/icp_laser_slam_table.py): anchoring took MIT-CSAIL's SLAM from 1.70 to 0.24 m
+//! but Intel's from 0.088 to 0.72 m, so only the MIT-CSAIL pipeline turns it on.
 
 use std::collections::VecDeque;
 
@@ -82,6 +91,10 @@ pub struct TrackerConfig {
     pub keyframe_rotation: f64,
     /// Keyframes whose points make the reference (the current one and the ones before it).
     pub local_map_keyframes: usize,
+    /// [`KeyframeTracker::track_odometry`]: anchor the guess where the odometry reading last
+    /// changed, for odometry that repeats stale readings and then jumps (see the
+    /// [module docs](self)); `false` (default): the increment between consecutive readings.
+    pub anchor_stale_odometry: bool,
 }
 
 impl Default for TrackerConfig {
@@ -92,6 +105,7 @@ impl Default for TrackerConfig {
             keyframe_translation: 0.0,
             keyframe_rotation: 0.0,
             local_map_keyframes: 1,
+            anchor_stale_odometry: false,
         }
     }
 }
@@ -243,12 +257,17 @@ impl KeyframeTracker {
     }
 
     /// Track one scan given the latest odometry pose `odometry` (any fixed odometry frame) instead
-    /// of an increment: the guess is anchored where the odometry last changed, and a reading that
-    /// repeats the previous scan's exactly (stale) gives the previous increment as the guess. See
-    /// the [module docs](self). Without odometry the guess is the identity, as in
-    /// [`Self::track`]; do not mix the two methods on one tracker.
+    /// of an increment: the guess is the increment from the previous scan's reading, or, with
+    /// [`TrackerConfig::anchor_stale_odometry`], anchored where the odometry last changed, a
+    /// reading that repeats the previous scan's exactly (stale) giving the previous increment as
+    /// the guess. See the [module docs](self). Without odometry (this scan's or the previous
+    /// one's) the guess is the identity, as in [`Self::track`]; do not mix the two methods on one
+    /// tracker.
     pub fn track_odometry(&mut self, points: Vec<Point2<f64>>, odometry: Option<SE2>) -> Tracked {
+        let anchor = self.config.anchor_stale_odometry;
         let guess = match (odometry, self.odometry) {
+            // The anchor's reading is the previous scan's: it is replaced whenever it changes.
+            (Some(o), Some(a)) if !anchor => Some(a.odometry.inverse().compose(&o).normalized()),
             (Some(o), Some(a)) if same_pose(&o, &a.odometry) => Some(a.previous_increment),
             (Some(o), Some(a)) => Some(
                 a.previous_pose
