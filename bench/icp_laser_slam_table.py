@@ -12,6 +12,37 @@ each evaluated with `estimate eval-relations --json` against data/laser_2d/<log>
 next to the graph-SLAM values Kümmerle et al. (2009) publish for these logs.
 Usage: python3 bench/icp_laser_slam_table.py [intel aces mit_csail]   (builds --release first,
 unless ESTIMATE_BIN names a built `estimate` binary)
+
+Measured (2026-12-14, release build; each row as this script computes it, rows run one at a time
+with the same binary: `cargo build --release --bin estimate`, then
+`ESTIMATE_BIN=$CARGO_TARGET_DIR/release/estimate python3 bench/icp_laser_slam_table.py`):
+
+| log | trajectory | trans [m] | rot [deg] | relations used |
+|---|---|---|---|---|
+| intel | raw odometry | 7.375 ± 14.346 | 39.31 ± 53.71 | 2984 |
+| intel | laser odometry (scan-to-map) | 2.942 ± 4.575 | 16.75 ± 28.65 | 2984 |
+| intel | laser SLAM (loop closures) | 0.039 ± 0.077 | 0.58 ± 1.53 | 2984 |
+| aces | raw odometry | 0.549 ± 2.675 | 2.32 ± 6.43 | 1279 |
+| aces | laser odometry (scan-to-map) | 0.484 ± 2.150 | 1.31 ± 4.24 | 1279 |
+| aces | laser SLAM (loop closures) | 0.354 ± 1.267 | 0.53 ± 1.10 | 1279 |
+| mit_csail | raw odometry | 1.681 ± 5.292 | 5.07 ± 8.24 | 1172 |
+| mit_csail | laser odometry (scan-to-map) | 0.345 ± 1.072 | 1.21 ± 3.34 | 1172 |
+| mit_csail | laser SLAM (loop closures) | 0.081 ± 0.155 | 0.51 ± 1.20 | 1172 |
+| intel | Kümmerle et al. 2009, graph SLAM | 0.031 ± 0.026 | 1.30 ± 4.70 |  |
+| aces | Kümmerle et al. 2009, graph SLAM | 0.044 ± 0.044 | 0.40 ± 0.40 |  |
+| mit_csail | Kümmerle et al. 2009, graph SLAM | 0.004 ± 0.009 | 0.05 ± 0.08 |  |
+
+Before (the merge of 9355246, anchored odometry guesses on every log, 3 closure candidates at
+70 % inliers / 5 cm RMS): Intel SLAM 0.718 m, ACES laser odometry 0.61 m, MIT-CSAIL laser
+odometry 0.345 m and SLAM 0.244 m; main before that: Intel SLAM 0.088 m, ACES laser odometry
+0.484 and SLAM 0.354 m, MIT-CSAIL laser odometry 1.99 and SLAM 1.70 m. Most of the remaining
+error is in the long relations (loop closures, > 60 s apart): on MIT-CSAIL the 1 071 short
+relations have 0.05 m mean error, the 101 long ones 0.42 m. Tried on the loop closures and not
+kept: a Cauchy kernel (c = 1) on the final solve's closures (MIT-CSAIL 0.376 m), a degeneracy
+ratio of 1e-3 in the verification ICP (0.237 m; with the relaxed acceptance 0.080 ± 0.214 m),
+8 candidates at 50 % / 10 cm (0.175 m: wrong closures); the MIT-CSAIL acceptance (5 candidates,
+60 %, 8 cm) on ACES gave 0.493 m (116 closures accepted instead of 36), so ACES and Intel keep
+3 candidates at 70 % / 5 cm.
 """
 import json
 import math

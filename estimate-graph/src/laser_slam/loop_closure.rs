@@ -7,7 +7,9 @@ use std::collections::BTreeSet;
 
 use estimate_core::{Key, RobustConfig, Values};
 use estimate_manifold::{LieGroup, SE2};
-use estimate_sensors::scan_matching::{IcpConfig, PointToLineIcp, ScanMatcher, SearchWindow};
+use estimate_sensors::scan_matching::{
+    IcpConfig, MatchError, PointToLineIcp, ScanMatcher, SearchWindow,
+};
 use nalgebra::{DMatrix, Matrix3, Point2};
 use serde::{Deserialize, Serialize};
 
@@ -202,6 +204,10 @@ pub struct LoopClosureCounts {
     pub accepted: usize,
     /// Candidates rejected by a typed ICP failure.
     pub icp_failed: usize,
+    /// Of `icp_failed`: degenerate geometry ([`MatchError::Degenerate`], e.g. a corridor).
+    pub degenerate: usize,
+    /// Of `icp_failed`: too few correspondences or inliers.
+    pub too_few: usize,
     /// Candidates rejected by the overlap or RMS test.
     pub poor_fit: usize,
     /// Keyframe-graph re-optimisations.
@@ -212,11 +218,13 @@ impl core::fmt::Display for LoopClosureCounts {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         write!(
             f,
-            "{} keyframes, {} loop-closure candidates, {} accepted, {} ICP failures, {} poor fits, {} re-optimisations",
+            "{} keyframes, {} loop-closure candidates, {} accepted, {} ICP failures ({} degenerate, {} too few correspondences), {} poor fits, {} re-optimisations",
             self.keyframes,
             self.candidates,
             self.accepted,
             self.icp_failed,
+            self.degenerate,
+            self.too_few,
             self.poor_fit,
             self.optimisations
         )
@@ -421,8 +429,13 @@ impl LoopCloser {
                 self.counts.poor_fit += 1;
                 None
             }
-            Err(_) => {
+            Err(e) => {
                 self.counts.icp_failed += 1;
+                match e {
+                    MatchError::Degenerate { .. } => self.counts.degenerate += 1,
+                    MatchError::TooFewCorrespondences { .. } => self.counts.too_few += 1,
+                    MatchError::NotConverged { .. } | MatchError::InvalidInput(_) => {}
+                }
                 None
             }
         }

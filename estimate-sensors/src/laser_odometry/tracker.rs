@@ -30,12 +30,14 @@
 //! the reading repeats exactly, the previous scan's matched increment (constant velocity).
 //!
 //! The anchoring is an option, off by default, because a repeated reading is not always stale:
-//! with odometry on its own channel (the Intel and ACES logs' ODOM lines) most repeats are a
-//! robot standing still (ACES: 2 561 of 7 374 scans), where the zero increment is the right
-//! guess and a constant-velocity one is not, and the rest are one missing ODOM line between two
-//! scans, which the next reading's increment makes up for. Measured with the laser SLAM
-//! pipelines (bench/icp_laser_slam_table.py): anchoring took MIT-CSAIL's SLAM from 1.70 to 0.24 m
-//! but Intel's from 0.088 to 0.72 m, so only the MIT-CSAIL pipeline turns it on.
+//! with odometry on its own channel (the Intel and ACES logs' ODOM lines, zero-order held at the
+//! scan stamps) most repeats are a robot standing still (ACES: 2 561 of 7 374 scans, Intel 439
+//! of 13 631), where the zero increment is the right guess, and the others (ACES 189, Intel 370)
+//! are scans with no new ODOM line since the previous one. Measured with the laser SLAM pipelines
+//! (`bench/icp_laser_slam_table.py`, Kümmerle relation error): anchoring took MIT-CSAIL's SLAM
+//! from 1.70 to 0.24 m but Intel's from 0.088 to 0.72 m and ACES's laser odometry from 0.48 to
+//! 0.61 m (which repeats caused that was not isolated), so only the MIT-CSAIL pipeline turns it
+//! on.
 
 use std::collections::VecDeque;
 
