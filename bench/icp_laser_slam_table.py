@@ -41,8 +41,8 @@ relations have 0.05 m mean error, the 101 long ones 0.42 m. Tried on the loop cl
 kept: a Cauchy kernel (c = 1) on the final solve's closures (MIT-CSAIL 0.376 m), a degeneracy
 ratio of 1e-3 in the verification ICP (0.237 m; with the relaxed acceptance 0.080 ± 0.214 m),
 8 candidates at 50 % / 10 cm (0.175 m: wrong closures); the MIT-CSAIL acceptance (5 candidates,
-60 %, 8 cm) on ACES gave 0.493 m (116 closures accepted instead of 36), so ACES and Intel keep
-3 candidates at 70 % / 5 cm.
+60 %, 8 cm) on ACES gave 0.493 m (116 closures accepted instead of 36) and on Intel 1.230 m
+(1 246 instead of 780: wrong closures), so ACES and Intel keep 3 candidates at 70 % / 5 cm.
 """
 import json
 import math
