@@ -139,7 +139,25 @@ impl Ekf {
     }
 
     /// A factor on a past state: replay within the lag, reject beyond it.
+    ///
+    /// A factor that links a past (already marginalised) state with a state still in the filter
+    /// or entering it, such as the `gauss_markov` GNSS factor chaining the previous fix's state
+    /// with the current one, cannot be replayed: at the past stamp its newer state does not
+    /// exist yet. Within the lag it is an [`EstimatorError::InvalidProblem`] naming the factor
+    /// and the backends that can use it; beyond the lag it is rejected like any late factor, the
+    /// rejection's detail saying the same.
     fn delayed(&mut self, stamp: f64, f: Box<dyn Factor>) -> Result<(), EstimatorError> {
+        let newer = f.keys().iter().find(|k| !self.is_past(**k)).copied();
+        let chained = |current: Key| {
+            format!(
+                "factor `{}` links a state the filter has already marginalised with {current}, \
+                 which is newer: a filter keeps only its newest state, so chained measurements \
+                 (e.g. gnss `noise.kind = \"gauss_markov\"`) need a smoother (estimator \
+                 `fixed_lag` or `graph`) or, for coloured GNSS noise, the `correlated_fusion` \
+                 estimator; with the EKF use `noise.kind = \"white\"`",
+                f.name()
+            )
+        };
         let at = f
             .keys()
             .iter()
@@ -152,12 +170,21 @@ impl Ekf {
             .steps
             .partition_point(|s| s.stamp <= at + Timeline::TOLERANCE);
         if lag <= 0.0 || at < newest - lag || position == self.steps.len() {
-            let detail = format!(
+            let mut detail = format!(
                 "on the state at t = {at} s, {:.6} s behind the newest state (max_lag = {lag} s)",
                 newest - at
             );
+            if let Some(current) = newer {
+                detail = format!("{detail}; {}", chained(current));
+            }
             self.reject(stamp, f.as_ref(), None, RejectReason::BeyondLag, detail);
             return Ok(());
+        }
+        if let Some(current) = newer {
+            return Err(EstimatorError::InvalidProblem(format!(
+                "t = {stamp} s: {}",
+                chained(current)
+            )));
         }
         let tail: Vec<Step> = self.steps.drain(position..).collect();
         let Some(first) = tail.first() else {
