@@ -1,10 +1,10 @@
 //! The odometry models as registered sensor plugins: `diff_drive_odometry`,
-//! `skid_steer_odometry`, `ackermann_odometry` and `logged_pose_odometry`.
+//! `skid_steer_odometry`, `ackermann_odometry`, `logged_pose_odometry` and `ins_odometry`.
 //!
 //! Each turns a reading payload on its channel ([`WheelReading`] for the wheel and track models,
 //! [`AckermannReading`] for Ackermann; a reading is the motion *since the previous reading on the
 //! channel*; for logged poses ([`OdometryPose`]) the reading is the difference to the previous
-//! logged pose) into a between factor from the state of the previous reading to the state at the
+//! logged pose; for INS poses ([`InsPose`]) the same on their planar parts) into a between factor from the state of the previous reading to the state at the
 //! measurement's stamp (both through [`SensorContext::state_at`]), with the initial guess
 //! `X_{k-1} · Z` for the new state (from the estimator's current value of `X_{k-1}`, or from the
 //! sensor's own dead reckoning when the estimator has none). The first reading only anchors the
@@ -37,6 +37,7 @@ use super::{
 };
 use super::{Pose2, predict_state};
 use crate::augmented::{ScaledOdometryFactor, StateRef};
+use crate::ins::InsPose;
 use crate::readers::OdometryPose;
 
 /// What the generic odometry sensor needs from a model.
@@ -119,6 +120,33 @@ impl OdometryPluginModel for LoggedPoseModel {
             Some(prev) => Some(LoggedPoseOdometry::increment_between(prev, &payload.pose)?),
         };
         self.previous = Some(payload.pose);
+        Ok(increment)
+    }
+    fn between(&self, a: Key, b: Key, r: &Pose2) -> Result<OdometryFactor, OdometryError> {
+        self.model.between_factor(a, b, r)
+    }
+    fn predict(&self, prev: &SE2, r: &Pose2) -> SE2 {
+        predict_state(prev, r)
+    }
+}
+
+/// [`LoggedPoseOdometry`] over the dead-reckoned poses of an INS ([`InsPose`], Balakirsky et
+/// al., eqs. 1-4), projected on the plane: `(x, y, yaw)`.
+struct InsPoseModel {
+    model: LoggedPoseOdometry,
+    previous: Option<SE2>,
+}
+
+impl OdometryPluginModel for InsPoseModel {
+    type Payload = InsPose;
+    type Reading = Pose2;
+    fn reading(&mut self, payload: &InsPose) -> Result<Option<Pose2>, OdometryError> {
+        let pose = SE2::new(payload.position.x, payload.position.y, payload.attitude.z);
+        let increment = match &self.previous {
+            None => None,
+            Some(prev) => Some(LoggedPoseOdometry::increment_between(prev, &pose)?),
+        };
+        self.previous = Some(pose);
         Ok(increment)
     }
     fn between(&self, a: Key, b: Key, r: &Pose2) -> Result<OdometryFactor, OdometryError> {
@@ -591,6 +619,78 @@ submit_plugin!(
             rot_from_trans: 0.001,
             trans_from_trans: 0.01,
             trans_from_rot: 0.001,
+        },
+        factor_floor: DEFAULT_FACTOR_FLOOR,
+    }
+);
+
+/// Config of the `ins_odometry` sensor: the dead-reckoned [`InsPose`]s of an INS (the simulated
+/// INS of Balakirsky et al., eqs. 1-4, see [`crate::ins`]) as between factors of their planar
+/// increments `(x, y, yaw)`, with the motion model of [`LoggedPoseOdometry`] (Thrun et al. 2005,
+/// Table 5.6) as their noise. For the multiplicative INS errors `G(μ, σ)` of eqs. 2-3,
+/// `rot_from_rot = σ_rate²` and `trans_from_trans = σ_distance² + (μ_distance − 1)²` (the bias as
+/// a per-step variance) describe one step; the INS has no rotation noise from translation.
+///
+/// ```toml
+/// [[sensors]]
+/// type = "ins_odometry"
+/// id = "ins"
+/// noise = { rot_from_rot = 4e-4, rot_from_trans = 0.0, trans_from_trans = 2.6e-3, trans_from_rot = 0.0 }
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InsOdometryConfig {
+    /// Sensor id.
+    pub id: String,
+    /// Input channel of the [`InsPose`] payloads (defaults to the id).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channel: Option<String>,
+    /// The motion noise `α₁ … α₄`.
+    pub noise: MotionNoise,
+    /// Standard deviation added to each component of the factor noise (m, rad).
+    #[serde(default = "default_factor_floor")]
+    pub factor_floor: f64,
+}
+
+#[typetag::serde(name = "ins_odometry")]
+impl SensorConfig for InsOdometryConfig {
+    fn id(&self) -> &str {
+        &self.id
+    }
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Sensor>, ConfigError> {
+        let model = LoggedPoseOdometry {
+            noise: self.noise,
+            factor_floor: self.factor_floor,
+        };
+        model.validate().map_err(|e| invalid(ctx, &e))?;
+        OdometrySensor::build(
+            ctx,
+            &self.id,
+            &self.channel,
+            &None,
+            InsPoseModel {
+                model,
+                previous: None,
+            },
+        )
+    }
+    fn clone_box(&self) -> Box<dyn SensorConfig> {
+        Box::new(self.clone())
+    }
+}
+
+submit_plugin!(
+    sensor,
+    InsOdometryConfig,
+    "INS dead reckoning (Balakirsky et al. eqs. 1-4 poses): between factors of the planar increments with the Thrun et al. (2005) motion model",
+    example = InsOdometryConfig {
+        id: "ins".into(),
+        channel: None,
+        noise: MotionNoise {
+            rot_from_rot: 4e-4,
+            rot_from_trans: 0.0,
+            trans_from_trans: 2.6e-3,
+            trans_from_rot: 0.0,
         },
         factor_floor: DEFAULT_FACTOR_FLOOR,
     }

@@ -128,13 +128,10 @@ impl ReferencePolyline {
                 let id = chain[a];
                 let lo = a.saturating_sub(NORMAL_HALF_WINDOW);
                 let hi = (b + NORMAL_HALF_WINDOW).min(points.len() - 1);
-                let nb: Vec<Point2<f64>> = (lo..=hi)
-                    .filter(|i| chain[*i] == id)
-                    .map(|i| points[i])
-                    .collect();
+                let nb = (lo..=hi).filter(|i| chain[*i] == id).map(|i| points[i]);
                 let d = points[b] - points[a];
                 let raw = Vector2::new(-d.y, d.x) / d.norm();
-                let fitted = fit_normal(&nb).unwrap_or(raw);
+                let fitted = fit_normal(nb).unwrap_or(raw);
                 if fitted.dot(&raw) < 0.0 {
                     -fitted
                 } else {
@@ -143,11 +140,8 @@ impl ReferencePolyline {
             })
             .collect();
         let side = |range: core::ops::RangeInclusive<usize>, id: usize| -> Option<Vector2<f64>> {
-            let pts: Vec<Point2<f64>> = range
-                .filter(|i| chain[*i] == id)
-                .map(|i| points[i])
-                .collect();
-            (pts.len() >= 3).then(|| fit_normal(&pts)).flatten()
+            let pts = range.filter(|i| chain[*i] == id).map(|i| points[i]);
+            (pts.clone().count() >= 3).then(|| fit_normal(pts)).flatten()
         };
         let cos_limit = config.corner_angle.min(core::f64::consts::FRAC_PI_2).cos();
         let usable = indices
@@ -213,12 +207,14 @@ impl ReferencePolyline {
 }
 
 /// Unit normal of the principal-axes line through `pts` (None for fewer than 2 distinct points).
-fn fit_normal(pts: &[Point2<f64>]) -> Option<Vector2<f64>> {
-    if pts.len() < 2 {
+/// Takes a cloneable iterator (two passes: mean, then scatter) so the callers need no buffer.
+fn fit_normal(pts: impl Iterator<Item = Point2<f64>> + Clone) -> Option<Vector2<f64>> {
+    let count = pts.clone().count();
+    if count < 2 {
         return None;
     }
-    let n = pts.len() as f64;
-    let mean = pts.iter().map(|p| p.coords).sum::<Vector2<f64>>() / n;
+    let n = count as f64;
+    let mean = pts.clone().map(|p| p.coords).sum::<Vector2<f64>>() / n;
     let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
     for p in pts {
         let d = p.coords - mean;

@@ -63,3 +63,34 @@ pub fn close(est: &SE2, truth: &SE2) -> bool {
     let e = truth.inverse().compose(est);
     e.translation().norm() < 0.05 && e.theta().abs() < 1f64.to_radians()
 }
+
+/// The basin grid of the ICP basin test and example: initial rotation errors [deg] ...
+pub const BASIN_ROT_DEG: [f64; 6] = [0.0, 5.0, 10.0, 20.0, 30.0, 45.0];
+/// ... and initial translation errors [m].
+pub const BASIN_TRANS: [f64; 4] = [0.0, 0.2, 0.5, 1.0];
+
+/// The success rate of `matcher` in the basin cell `(BASIN_ROT_DEG[ri], BASIN_TRANS[ti])` over
+/// `trials` seeded trials (trial `k` uses seed `1000 ri + 100 ti + k`, so a cell is the same
+/// whether the whole grid or only a box of it is run): a room pair, the truth perturbed by the
+/// cell's errors as the initial guess, success when the result is [`close`] to the truth.
+pub fn basin_cell(
+    matcher: &dyn estimate_sensors::scan_matching::ScanMatcher,
+    ri: usize,
+    ti: usize,
+    trials: usize,
+) -> f64 {
+    let (rot, trans) = (BASIN_ROT_DEG[ri], BASIN_TRANS[ti]);
+    let mut ok = 0;
+    for k in 0..trials {
+        let seed = 1000 * ri as u64 + 100 * ti as u64 + k as u64;
+        let pair = room_pair(seed, LaserConfig::default());
+        let mut rng = SmallRng::seed_from_u64(seed + 77);
+        let guess = perturbed(&pair.truth, rot.to_radians(), trans, &mut rng);
+        if let Ok(a) = matcher.align(&pair.reference, &pair.current, &guess) {
+            if close(&a.pose, &pair.truth) {
+                ok += 1;
+            }
+        }
+    }
+    ok as f64 / trials as f64
+}

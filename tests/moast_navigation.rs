@@ -1,0 +1,91 @@
+//! `examples/pipelines/moast_navigation.toml` (seed 001, Balakirsky et al.: INS vs skid-steer
+//! odometry vs laser ICP odometry vs their fusion) run as committed on a shorter route of the
+//! same `balakirsky_indoor` world (the first corridor, the arc and 3 m north, at 0.2 m/s: 63 s,
+//! 316 scans) for 2 seeds: per seed, the fusion's ATE is below each single solution's, and the
+//! laser solution's ATE is below the INS's (the paper's finding that VO outperforms the
+//! dead-reckoning solutions, at least the INS with its biased drift).
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+
+use estimate::core::{BuildContext, Experiment, PipelineConfig};
+
+struct TempDir(PathBuf);
+impl TempDir {
+    fn new(tag: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("estimate-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("examples/pipelines")).unwrap();
+        std::fs::create_dir_all(dir.join("examples/scenarios")).unwrap();
+        Self(dir)
+    }
+}
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The scenario of `examples/scenarios/balakirsky_indoor.toml` (its world, sensors and noise are
+/// the scenario's defaults) on a shorter, faster route.
+const SHORT_SCENARIO: &str = r#"
+seed = 0
+
+[scenario]
+type = "balakirsky_indoor"
+speed = 0.2
+route = [
+    { kind = "line", length = 8.0 },
+    { kind = "arc", radius = 1.0, angle = 1.5707963267948966 },
+    { kind = "line", length = 3.0 },
+]
+"#;
+
+#[test]
+fn fusion_beats_every_single_solution_and_laser_beats_the_ins() {
+    let dir = TempDir::new("moast");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let pipeline = dir.0.join("examples/pipelines/moast_navigation.toml");
+    std::fs::copy(root.join("examples/pipelines/moast_navigation.toml"), &pipeline).unwrap();
+    std::fs::write(
+        dir.0.join("examples/scenarios/balakirsky_indoor.toml"),
+        SHORT_SCENARIO,
+    )
+    .unwrap();
+    let mut config = PipelineConfig::load(&pipeline).unwrap();
+    let mc = config.monte_carlo.as_mut().unwrap();
+    mc.runs = 2;
+    let outcome = Experiment::new(config, BuildContext::for_file(&pipeline))
+        .run()
+        .unwrap();
+    let ate = |variant: &str| -> Vec<f64> {
+        let v = outcome.variant(variant).unwrap();
+        assert_eq!(v.failures().count(), 0, "{variant} failed: {:?}", v.runs);
+        v.runs
+            .iter()
+            .map(|r| r.value("metrics_json.eval.ate_rmse").unwrap())
+            .collect()
+    };
+    let (ins, skid, laser, fusion) = (ate("ins"), ate("skid_steer"), ate("laser_icp"), ate("fusion"));
+    eprintln!("ATE per seed: ins {ins:?}, skid_steer {skid:?}, laser_icp {laser:?}, fusion {fusion:?}");
+    for k in 0..2 {
+        for (name, single) in [("ins", &ins), ("skid_steer", &skid), ("laser_icp", &laser)] {
+            assert!(
+                fusion[k] < single[k],
+                "seed {k}: fusion ATE {} not below {name}'s {}",
+                fusion[k],
+                single[k]
+            );
+        }
+        assert!(
+            laser[k] < ins[k],
+            "seed {k}: laser ATE {} not below the INS's {}",
+            laser[k],
+            ins[k]
+        );
+    }
+    // The outputs of the first seed of each variant are kept: the plot of the error against time.
+    for v in ["ins", "skid_steer", "laser_icp", "fusion"] {
+        assert!(dir.0.join(format!("out/moast_navigation_{v}.png")).is_file());
+    }
+}
