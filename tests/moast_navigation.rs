@@ -46,7 +46,11 @@ fn fusion_beats_every_single_solution_and_laser_beats_the_ins() {
     let dir = TempDir::new("moast");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let pipeline = dir.0.join("examples/pipelines/moast_navigation.toml");
-    std::fs::copy(root.join("examples/pipelines/moast_navigation.toml"), &pipeline).unwrap();
+    std::fs::copy(
+        root.join("examples/pipelines/moast_navigation.toml"),
+        &pipeline,
+    )
+    .unwrap();
     std::fs::write(
         dir.0.join("examples/scenarios/balakirsky_indoor.toml"),
         SHORT_SCENARIO,
@@ -66,8 +70,15 @@ fn fusion_beats_every_single_solution_and_laser_beats_the_ins() {
             .map(|r| r.value("metrics_json.eval.ate_rmse").unwrap())
             .collect()
     };
-    let (ins, skid, laser, fusion) = (ate("ins"), ate("skid_steer"), ate("laser_icp"), ate("fusion"));
-    eprintln!("ATE per seed: ins {ins:?}, skid_steer {skid:?}, laser_icp {laser:?}, fusion {fusion:?}");
+    let (ins, skid, laser, fusion) = (
+        ate("ins"),
+        ate("skid_steer"),
+        ate("laser_icp"),
+        ate("fusion"),
+    );
+    eprintln!(
+        "ATE per seed: ins {ins:?}, skid_steer {skid:?}, laser_icp {laser:?}, fusion {fusion:?}"
+    );
     for k in 0..2 {
         for (name, single) in [("ins", &ins), ("skid_steer", &skid), ("laser_icp", &laser)] {
             assert!(
@@ -86,6 +97,10 @@ fn fusion_beats_every_single_solution_and_laser_beats_the_ins() {
     }
     // The outputs of the first seed of each variant are kept: the plot of the error against time.
     for v in ["ins", "skid_steer", "laser_icp", "fusion"] {
-        assert!(dir.0.join(format!("out/moast_navigation_{v}.png")).is_file());
+        assert!(
+            dir.0
+                .join(format!("out/moast_navigation_{v}.png"))
+                .is_file()
+        );
     }
 }

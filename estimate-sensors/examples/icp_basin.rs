@@ -52,9 +52,9 @@ fn basin(table: &[[f64; 4]; 6]) -> String {
 }
 
 fn main() {
-    let trials = std::env::args()
-        .nth(1)
-        .map_or(20, |a| a.parse().expect("TRIALS must be a positive integer"));
+    let trials = std::env::args().nth(1).map_or(20, |a| {
+        a.parse().expect("TRIALS must be a positive integer")
+    });
     let matchers: Vec<Box<dyn ScanMatcher>> = vec![
         Box::new(PointToPointIcp::new(IcpConfig {
             max_iterations: 100,
@@ -70,9 +70,16 @@ fn main() {
             ..IcpConfig::default()
         })),
     ];
-    let names = ["point_to_point", "point_to_line", "correlative+point_to_line"];
+    let names = [
+        "point_to_point",
+        "point_to_line",
+        "correlative+point_to_line",
+    ];
     for (name, m) in names.iter().zip(&matchers) {
         let table = sweep(m.as_ref(), trials);
-        println!("{name} basin (≥ 95% in the whole box up to): {}", basin(&table));
+        println!(
+            "{name} basin (≥ 95% in the whole box up to): {}",
+            basin(&table)
+        );
     }
 }

@@ -49,7 +49,7 @@ impl KdTree2 {
         (best.0 != usize::MAX).then(|| (self.index[best.0] as usize, best.1.sqrt()))
     }
 
-    /// The original indices of the `k` closest points to `q` (unsorted), at most `k`.
+    /// The original indices of the `k` closest points to `q` (nearest first), at most `k`.
     #[must_use]
     pub fn k_nearest(&self, q: &Point2<f64>, k: usize) -> Vec<usize> {
         let mut heap: Vec<(f64, usize)> = Vec::with_capacity(k + 1);
@@ -81,6 +81,7 @@ impl KdTree2 {
         }
     }
 
+    /// The `k` nearest in `heap`, kept sorted by squared distance (so the worst is the last).
     fn search_k(
         &self,
         q: &Point2<f64>,
@@ -100,21 +101,13 @@ impl KdTree2 {
             if h.len() < k {
                 f64::INFINITY
             } else {
-                h.iter().map(|e| e.0).fold(0.0, f64::max)
+                h[k - 1].0
             }
         };
         if d2 < worst(heap) {
-            if heap.len() == k {
-                if let Some(j) = heap
-                    .iter()
-                    .enumerate()
-                    .max_by(|a, b| a.1.0.total_cmp(&b.1.0))
-                    .map(|(j, _)| j)
-                {
-                    heap.swap_remove(j);
-                }
-            }
-            heap.push((d2, mid));
+            let at = heap.partition_point(|e| e.0 <= d2);
+            heap.insert(at, (d2, mid));
+            heap.truncate(k);
         }
         let diff = if depth % 2 == 0 { q.x - p.x } else { q.y - p.y };
         let (near, far) = if diff < 0.0 {

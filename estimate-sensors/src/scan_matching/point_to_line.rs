@@ -141,7 +141,9 @@ impl ReferencePolyline {
             .collect();
         let side = |range: core::ops::RangeInclusive<usize>, id: usize| -> Option<Vector2<f64>> {
             let pts = range.filter(|i| chain[*i] == id).map(|i| points[i]);
-            (pts.clone().count() >= 3).then(|| fit_normal(pts)).flatten()
+            (pts.clone().count() >= 3)
+                .then(|| fit_normal(pts))
+                .flatten()
         };
         let cos_limit = config.corner_angle.min(core::f64::consts::FRAC_PI_2).cos();
         let usable = indices
