@@ -3,7 +3,7 @@
 //! of its trials, and the box beyond the plain PL-ICP basin must need the correlative search.
 //! Only the asserted cells are run; the whole grid and the basins it gives are printed by
 //! `cargo run --release -p estimate-sensors --example icp_basin` (same cells, same seeds).
-#![allow(clippy::unwrap_used)]
+#![allow(clippy::unwrap_used, clippy::needless_range_loop)]
 
 #[path = "support/icp_common.rs"]
 mod icp_common;
