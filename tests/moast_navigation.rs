@@ -1,10 +1,13 @@
 //! `examples/pipelines/moast_navigation.toml` (seed 001, Balakirsky et al.: INS vs skid-steer
-//! odometry vs laser ICP odometry vs their fusion) run as committed on a shorter route of the
-//! same `balakirsky_indoor` world (the first corridor, the arc and 3 m north, at 0.2 m/s: 63 s,
-//! 316 scans) for 2 seeds: the fusion's ATE is below each single solution's (per seed for the INS
-//! and the encoders, on the mean for the laser), and per seed the laser solution's ATE is below
-//! the INS's (the paper's finding that VO outperforms the dead-reckoning solutions, at least the
-//! INS with its biased drift).
+//! odometry vs laser ICP odometry vs their fusion) run as committed, on the committed
+//! `balakirsky_indoor` scenario (264 s, 25.9 m), for 2 seeds: the fusion's ATE is below each
+//! single solution's (per seed for the INS and the encoders, on the mean for the laser), and per
+//! seed the laser solution's ATE is below the INS's (the paper's finding that VO outperforms the
+//! dead-reckoning solutions, at least the INS with its biased drift).
+//!
+//! The whole route, not a shorter one: on the first 63 s of it at 0.2 m/s the fusion (ATE
+//! ≈ 0.068 m) is far worse than the laser alone (≈ 0.013 m), pulled by the INS's unmodelled 1 %
+//! distance bias; the laser's advantage over the fusion goes only as its own drift grows.
 #![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
@@ -27,21 +30,6 @@ impl Drop for TempDir {
     }
 }
 
-/// The scenario of `examples/scenarios/balakirsky_indoor.toml` (its world, sensors and noise are
-/// the scenario's defaults) on a shorter, faster route.
-const SHORT_SCENARIO: &str = r#"
-seed = 0
-
-[scenario]
-type = "balakirsky_indoor"
-speed = 0.2
-route = [
-    { kind = "line", length = 8.0 },
-    { kind = "arc", radius = 1.0, angle = 1.5707963267948966 },
-    { kind = "line", length = 3.0 },
-]
-"#;
-
 #[test]
 fn fusion_beats_every_single_solution_and_laser_beats_the_ins() {
     let dir = TempDir::new("moast");
@@ -52,9 +40,9 @@ fn fusion_beats_every_single_solution_and_laser_beats_the_ins() {
         &pipeline,
     )
     .unwrap();
-    std::fs::write(
+    std::fs::copy(
+        root.join("examples/scenarios/balakirsky_indoor.toml"),
         dir.0.join("examples/scenarios/balakirsky_indoor.toml"),
-        SHORT_SCENARIO,
     )
     .unwrap();
     let mut config = PipelineConfig::load(&pipeline).unwrap();
