@@ -505,6 +505,17 @@ pub fn parse_sentence(s: &str, require_checksum: bool) -> Result<Sentence, Sente
     }
 }
 
+/// The NMEA 0183 checksum of a sentence's `body` (the text between `$` and `*`): the XOR of its
+/// bytes, written after `*` as two upper-case hex digits.
+///
+/// ```
+/// assert_eq!(estimate_sensors::nmea::checksum("GPXDR,C,19.5,C,AIRT"), 0x44);
+/// ```
+#[must_use]
+pub fn checksum(body: &str) -> u8 {
+    body.bytes().fold(0u8, |c, b| c ^ b)
+}
+
 /// A sentence whose type the `nmea` crate does not frame (proprietary `$P...` sentences such as
 /// `PGRME` or `PUBX`, and standard types it does not list) but whose frame is well formed: an
 /// address of a talker + a three-letter type (5 characters) or `P` + a manufacturer code and a
@@ -528,7 +539,7 @@ fn other_type(framed: &str, has_checksum: bool) -> Option<Result<Sentence, Sente
     if !has_checksum {
         return Some(Ok(Sentence::Other));
     }
-    let computed = content.bytes().fold(0u8, |c, b| c ^ b);
+    let computed = checksum(content);
     Some(match u8::from_str_radix(given, 16) {
         Ok(g) if given.len() == 2 && g == computed => Ok(Sentence::Other),
         Ok(_) => Err(bad(

@@ -74,6 +74,39 @@ pub fn gain_into(
     Some(d2)
 }
 
+/// The fixed-size gain shared by [`gain_into`] and [`update_into`]: `P`, `H`, `R`, `ν` read
+/// once into stack matrices, `S = H P Hᵀ + R` symmetrised, `d² = νᵀ S⁻¹ ν` and
+/// `K = P Hᵀ S⁻¹`; `None` when `S` is not positive definite.
+struct FixedGain<const N: usize, const M: usize> {
+    p: SMatrix<f64, N, N>,
+    h: SMatrix<f64, M, N>,
+    r: SMatrix<f64, M, M>,
+    nu: SVector<f64, M>,
+    k: SMatrix<f64, N, M>,
+    d2: f64,
+}
+
+impl<const N: usize, const M: usize> FixedGain<N, M> {
+    fn new(
+        p: &DMatrix<f64>,
+        h: &DMatrix<f64>,
+        rcov: &DMatrix<f64>,
+        nu: &DVector<f64>,
+    ) -> Option<Self> {
+        let p = SMatrix::<f64, N, N>::from_column_slice(p.as_slice());
+        let h = SMatrix::<f64, M, N>::from_column_slice(h.as_slice());
+        let r = SMatrix::<f64, M, M>::from_column_slice(rcov.as_slice());
+        let nu = SVector::<f64, M>::from_column_slice(nu.as_slice());
+        let pht = p * h.transpose();
+        let s = h * pht + r;
+        let s = (s + s.transpose()) * 0.5;
+        let chol = s.cholesky()?;
+        let d2 = nu.dot(&chol.solve(&nu));
+        let k = chol.solve(&pht.transpose()).transpose();
+        Some(Self { p, h, r, nu, k, d2 })
+    }
+}
+
 fn gain_fixed<const N: usize, const M: usize>(
     p: &DMatrix<f64>,
     h: &DMatrix<f64>,
@@ -81,18 +114,9 @@ fn gain_fixed<const N: usize, const M: usize>(
     nu: &DVector<f64>,
     out: &mut DMatrix<f64>,
 ) -> Option<f64> {
-    let p = SMatrix::<f64, N, N>::from_column_slice(p.as_slice());
-    let h = SMatrix::<f64, M, N>::from_column_slice(h.as_slice());
-    let r = SMatrix::<f64, M, M>::from_column_slice(rcov.as_slice());
-    let nu = SVector::<f64, M>::from_column_slice(nu.as_slice());
-    let pht = p * h.transpose();
-    let s = h * pht + r;
-    let s = (s + s.transpose()) * 0.5;
-    let chol = s.cholesky()?;
-    let d2 = nu.dot(&chol.solve(&nu));
-    let k = chol.solve(&pht.transpose()).transpose();
-    write(out, N, M, k.as_slice());
-    Some(d2)
+    let g = FixedGain::<N, M>::new(p, h, rcov, nu)?;
+    write(out, N, M, g.k.as_slice());
+    Some(g.d2)
 }
 
 /// One plain Kalman update in a single pass: the gain and `d²` of [`gain_into`], the step
@@ -152,16 +176,7 @@ fn update_fixed<const N: usize, const M: usize>(
     delta_out: &mut DVector<f64>,
     joseph_out: &mut DMatrix<f64>,
 ) -> Option<f64> {
-    let p = SMatrix::<f64, N, N>::from_column_slice(p.as_slice());
-    let h = SMatrix::<f64, M, N>::from_column_slice(h.as_slice());
-    let r = SMatrix::<f64, M, M>::from_column_slice(rcov.as_slice());
-    let nu = SVector::<f64, M>::from_column_slice(nu.as_slice());
-    let pht = p * h.transpose();
-    let s = h * pht + r;
-    let s = (s + s.transpose()) * 0.5;
-    let chol = s.cholesky()?;
-    let d2 = nu.dot(&chol.solve(&nu));
-    let k = chol.solve(&pht.transpose()).transpose();
+    let FixedGain { p, h, r, nu, k, d2 } = FixedGain::<N, M>::new(p, h, rcov, nu)?;
     let delta = -(k * nu);
     let ikh = SMatrix::<f64, N, N>::identity() - k * h;
     let joseph = ikh * p * ikh.transpose() + k * r * k.transpose();

@@ -108,9 +108,30 @@ fn csv_file<'a>(
     Ok(count)
 }
 
+/// A channel written as `<channel>.csv`: the header, then a row `stamp,fields` for each record
+/// whose payload `fields` formats (`None` for any other payload). Returns the file name and the
+/// row count.
+fn channel_csv(
+    dir: &Path,
+    channel: &str,
+    recs: &[&SimRecord],
+    header: &str,
+    fields: impl Fn(&SimPayload) -> Option<String>,
+) -> Result<(String, usize), OutputError> {
+    let name = format!("{channel}.csv");
+    let n = csv_file(dir, &name, header, recs.iter().copied(), |r, w| {
+        let Some(f) = fields(&r.payload) else {
+            return Ok(false);
+        };
+        writeln!(w, "{},{f}", r.stamp)?;
+        Ok(true)
+    })?;
+    Ok((name, n))
+}
+
 /// The NMEA checksum: XOR of the bytes between `$` and `*`, as two upper-case hex digits.
 pub fn nmea_checksum(body: &str) -> String {
-    format!("{:02X}", body.bytes().fold(0u8, |a, b| a ^ b))
+    format!("{:02X}", crate::nmea::checksum(body))
 }
 
 fn nmea_angle(value: f64, deg_digits: usize, pos: char, neg: char) -> String {
@@ -255,20 +276,11 @@ pub fn write_dataset(data: &SimulatedDataset, dir: &Path) -> Result<Manifest, Wr
         };
         match &first.payload {
             SimPayload::Wheels(_) => {
-                let name = format!("{channel}.csv");
-                let n = csv_file(
-                    dir,
-                    &name,
-                    "stamp_s,right_m,left_m",
-                    recs.iter().copied(),
-                    |r, w| {
-                        if let SimPayload::Wheels(x) = &r.payload {
-                            writeln!(w, "{},{},{}", r.stamp, x.right, x.left)?;
-                            return Ok(true);
-                        }
-                        Ok(false)
-                    },
-                )?;
+                let (name, n) =
+                    channel_csv(dir, &channel, recs, "stamp_s,right_m,left_m", |p| match p {
+                        SimPayload::Wheels(x) => Some(format!("{},{}", x.right, x.left)),
+                        _ => None,
+                    })?;
                 files.push(file(
                     name,
                     "csv",
@@ -277,27 +289,21 @@ pub fn write_dataset(data: &SimulatedDataset, dir: &Path) -> Result<Manifest, Wr
                 ));
             }
             SimPayload::OdometryPose(_) => {
-                let name = format!("{channel}.csv");
-                let n = csv_file(
+                let (name, n) = channel_csv(
                     dir,
-                    &name,
+                    &channel,
+                    recs,
                     "stamp_s,x_m,y_m,theta_rad,tv_mps,rv_radps",
-                    recs.iter().copied(),
-                    |r, w| {
-                        if let SimPayload::OdometryPose(o) = &r.payload {
-                            writeln!(
-                                w,
-                                "{},{},{},{},{},{}",
-                                r.stamp,
-                                o.pose.x(),
-                                o.pose.y(),
-                                o.pose.theta(),
-                                o.tv.unwrap_or(0.0),
-                                o.rv.unwrap_or(0.0)
-                            )?;
-                            return Ok(true);
-                        }
-                        Ok(false)
+                    |p| match p {
+                        SimPayload::OdometryPose(o) => Some(format!(
+                            "{},{},{},{},{}",
+                            o.pose.x(),
+                            o.pose.y(),
+                            o.pose.theta(),
+                            o.tv.unwrap_or(0.0),
+                            o.rv.unwrap_or(0.0)
+                        )),
+                        _ => None,
                     },
                 )?;
                 files.push(file(
@@ -369,23 +375,17 @@ pub fn write_dataset(data: &SimulatedDataset, dir: &Path) -> Result<Manifest, Wr
                 files.push(file(name, "csv", "WGS-84 fixes with the configured variances, robot_localization gps_fix.csv layout (parse_robot_localization_gps)", n));
             }
             SimPayload::Ins(_) => {
-                let name = format!("{channel}.csv");
-                let n = csv_file(
+                let (name, n) = channel_csv(
                     dir,
-                    &name,
+                    &channel,
+                    recs,
                     "stamp_s,x_m,y_m,z_m,roll_rad,pitch_rad,yaw_rad",
-                    recs.iter().copied(),
-                    |r, w| {
-                        if let SimPayload::Ins(p) = &r.payload {
+                    |p| match p {
+                        SimPayload::Ins(p) => {
                             let (x, a) = (p.position, p.attitude);
-                            writeln!(
-                                w,
-                                "{},{},{},{},{},{},{}",
-                                r.stamp, x.x, x.y, x.z, a.x, a.y, a.z
-                            )?;
-                            return Ok(true);
+                            Some(format!("{},{},{},{},{},{}", x.x, x.y, x.z, a.x, a.y, a.z))
                         }
-                        Ok(false)
+                        _ => None,
                     },
                 )?;
                 files.push(file(
@@ -396,47 +396,27 @@ pub fn write_dataset(data: &SimulatedDataset, dir: &Path) -> Result<Manifest, Wr
                 ));
             }
             SimPayload::Imu(_) => {
-                let name = format!("{channel}.csv");
-                let n = csv_file(
+                let (name, n) = channel_csv(
                     dir,
-                    &name,
+                    &channel,
+                    recs,
                     "stamp_s,gyro_x_radps,gyro_y_radps,gyro_z_radps,accel_x_mps2,accel_y_mps2,accel_z_mps2",
-                    recs.iter().copied(),
-                    |r, w| {
-                        if let SimPayload::Imu(s) = &r.payload {
-                            let (g, a) = (s.gyro, s.accel);
-                            writeln!(
-                                w,
-                                "{},{},{},{},{},{},{}",
-                                r.stamp, g.x, g.y, g.z, a.x, a.y, a.z
-                            )?;
-                            return Ok(true);
+                    |p| match p {
+                        SimPayload::Imu(m) => {
+                            let (g, a) = (m.gyro, m.accel);
+                            Some(format!("{},{},{},{},{},{}", g.x, g.y, g.z, a.x, a.y, a.z))
                         }
-                        Ok(false)
+                        _ => None,
                     },
                 )?;
-                files.push(file(
-                    name,
-                    "csv",
-                    "IMU samples, body rate [rad/s] and specific force [m/s²], each held until the next (CsvImuColumns)",
-                    n,
-                ));
+                files.push(file(name, "csv", "IMU samples, body rate [rad/s] and specific force [m/s²], each held until the next (CsvImuColumns)", n));
             }
             SimPayload::Heading(_) => {
-                let name = format!("{channel}.csv");
-                let n = csv_file(
-                    dir,
-                    &name,
-                    "stamp_s,heading_rad",
-                    recs.iter().copied(),
-                    |r, w| {
-                        if let SimPayload::Heading(h) = &r.payload {
-                            writeln!(w, "{},{}", r.stamp, h.angle)?;
-                            return Ok(true);
-                        }
-                        Ok(false)
-                    },
-                )?;
+                let (name, n) =
+                    channel_csv(dir, &channel, recs, "stamp_s,heading_rad", |p| match p {
+                        SimPayload::Heading(h) => Some(h.angle.to_string()),
+                        _ => None,
+                    })?;
                 files.push(file(
                     name,
                     "csv",
@@ -445,26 +425,19 @@ pub fn write_dataset(data: &SimulatedDataset, dir: &Path) -> Result<Manifest, Wr
                 ));
             }
             SimPayload::Ackermann(_) => {
-                let name = format!("{channel}.csv");
-                let n = csv_file(
+                let (name, n) = channel_csv(
                     dir,
-                    &name,
+                    &channel,
+                    recs,
                     "stamp_s,speed_mps,steering_rad,dt_s",
-                    recs.iter().copied(),
-                    |r, w| {
-                        if let SimPayload::Ackermann(a) = &r.payload {
-                            writeln!(w, "{},{},{},{}", r.stamp, a.speed, a.steering, a.dt)?;
-                            return Ok(true);
+                    |p| match p {
+                        SimPayload::Ackermann(a) => {
+                            Some(format!("{},{},{}", a.speed, a.steering, a.dt))
                         }
-                        Ok(false)
+                        _ => None,
                     },
                 )?;
-                files.push(file(
-                    name,
-                    "csv",
-                    "Ackermann speed [m/s] and steering [rad] held over dt since the previous row (CsvAckermannColumns)",
-                    n,
-                ));
+                files.push(file(name, "csv", "Ackermann speed [m/s] and steering [rad] held over dt since the previous row (CsvAckermannColumns)", n));
             }
             SimPayload::Laser(_) | SimPayload::TeamOdometry(_) | SimPayload::InterRobot(_) => {}
         }
