@@ -74,21 +74,11 @@ impl CsvImuColumns {
     /// # Ok::<(), estimate_sensors::readers::ReaderError>(())
     /// ```
     pub fn read(&self, table: &mut CsvTable) -> Result<Vec<Stamped<ImuSample>>, ReaderError> {
-        for (name, s) in [
+        table.check_scales(&[
             ("stamp_scale", self.stamp_scale),
             ("gyro_scale", self.gyro_scale),
             ("accel_scale", self.accel_scale),
-        ] {
-            if !(s.is_finite() && s != 0.0) {
-                return Err(ReaderError::parse(
-                    &table.file,
-                    1,
-                    name,
-                    "a finite non-zero scale",
-                    s.to_string(),
-                ));
-            }
-        }
+        ])?;
         let st = table.column(&self.stamp)?;
         let g = [
             table.column(&self.gyro[0])?,

@@ -350,21 +350,11 @@ impl CsvAckermannColumns {
     {
         use crate::readers::ReaderError;
         use crate::readers::csv::Stamped;
-        for (name, s) in [
+        table.check_scales(&[
             ("stamp_scale", self.stamp_scale),
             ("speed_scale", self.speed_scale),
             ("steering_scale", self.steering_scale),
-        ] {
-            if !(s.is_finite() && s != 0.0) {
-                return Err(ReaderError::parse(
-                    &table.file,
-                    1,
-                    name,
-                    "a finite non-zero scale",
-                    s.to_string(),
-                ));
-            }
-        }
+        ])?;
         let st = table.column(&self.stamp)?;
         let sp = table.column(&self.speed)?;
         let de = table.column(&self.steering)?;

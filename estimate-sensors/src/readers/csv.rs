@@ -161,6 +161,21 @@ impl CsvTable {
         })
     }
 
+    /// Checks the column mapping's unit scales (`(field name, scale)`): each must be finite and
+    /// non-zero, else an error naming the field (reported at the header line).
+    pub fn check_scales(&self, scales: &[(&str, f64)]) -> Result<(), ReaderError> {
+        match scales.iter().find(|(_, s)| !(s.is_finite() && *s != 0.0)) {
+            Some((name, s)) => Err(ReaderError::parse(
+                &self.file,
+                1,
+                *name,
+                "a finite non-zero scale",
+                s.to_string(),
+            )),
+            None => Ok(()),
+        }
+    }
+
     /// The value of column `col` (named `name`) of a row as a finite number.
     pub fn number(&self, row: &CsvRow, col: usize, name: &str) -> Result<f64, ReaderError> {
         let token = row.fields.get(col).map_or("", String::as_str);
