@@ -1,10 +1,11 @@
 //! One EKF predict + update step for an SE(2) pose with a GNSS position fix: through the
-//! generic backend (factors, `Values`, dynamic layout) against a hand-written fixed-size
+//! generic backend (factors, `Values`, dynamic layout) and through the statically typed
+//! [`TypedEkf`] (the same residuals, fixed-size matrices), against a hand-written fixed-size
 //! nalgebra EKF (`Matrix3`) of the same model and the same equations (prediction
 //! `P ← Ad(Z⁻¹) P Ad(Z⁻¹)ᵀ + Q`, Joseph-form update, χ² gate, covariance reset `J_r(δ)`).
 //!
-//! After criterion's report the generic/hand-written ratio is printed from interleaved rounds of
-//! both (so both see the same machine load).
+//! After criterion's report the generic/hand-written and typed/hand-written ratios are printed
+//! from interleaved rounds of the three (so all see the same machine load).
 //!
 //! `cargo bench -p estimate-fusion --bench ekf_step -- --warm-up-time 1 --measurement-time 3`
 #![allow(missing_docs, clippy::unwrap_used)]
@@ -13,10 +14,11 @@
 mod se2_gnss;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use estimate_fusion::{Ekf, EkfConfig};
+use estimate_core::BetweenResidual;
+use estimate_fusion::{Ekf, EkfConfig, TypedEkf};
 use estimate_manifold::{LieGroup, SE2};
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
-use se2_gnss::{GNSS_SIGMA, INITIAL_SIGMA, ODO_SIGMA, fix, odometry};
+use se2_gnss::{GNSS_SIGMA, GnssPosition, INITIAL_SIGMA, ODO_SIGMA, fix, odometry};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
@@ -69,10 +71,11 @@ fn bench(c: &mut Criterion) {
     let q = Matrix3::from_diagonal(&Vector3::from_iterator(ODO_SIGMA.iter().map(|s| s * s)));
     let r = Matrix2::identity() * GNSS_SIGMA * GNSS_SIGMA;
     let gate = estimate_core::metrics::chi2::chi2_quantile(2.0, 0.99);
+    let p0 = Matrix3::from_diagonal(&Vector3::from_iterator(INITIAL_SIGMA.iter().map(|s| s * s)));
     let hand_written = |iters: u64| {
         let mut f = Fixed {
             x: SE2::identity(),
-            p: Matrix3::from_diagonal(&Vector3::from_iterator(INITIAL_SIGMA.iter().map(|s| s * s))),
+            p: p0,
         };
         let start = Instant::now();
         for _ in 0..iters {
@@ -85,18 +88,40 @@ fn bench(c: &mut Criterion) {
     group.bench_function("hand_written_matrix3", |b| {
         b.iter_custom(hand_written);
     });
+    // The typed filter on the same residuals (the odometry's built once, as the hand-written
+    // filter's constant `Z`; the fix as the hand-written one's, from the filter's prediction).
+    let between = BetweenResidual::new(odometry());
+    let typed = |iters: u64| {
+        let mut f = TypedEkf::new(SE2::identity(), p0).unwrap();
+        let start = Instant::now();
+        for _ in 0..iters {
+            let z = f.state().compose(&odometry()).translation() + fix() - Vector2::new(0.1, 0.0);
+            f.predict(black_box(&between), &q).unwrap();
+            let _ = f.update(&GnssPosition { z }, &r).unwrap();
+            black_box(&f);
+        }
+        start.elapsed()
+    };
+    group.bench_function("typed", |b| {
+        b.iter_custom(typed);
+    });
     group.finish();
-    // The ratio from interleaved rounds (each 5000 steps).
-    let (mut t_generic, mut t_fixed) = (Duration::ZERO, Duration::ZERO);
+    // The ratios from interleaved rounds (each 5000 steps).
+    let (mut t_generic, mut t_typed, mut t_fixed) =
+        (Duration::ZERO, Duration::ZERO, Duration::ZERO);
     for _ in 0..20 {
         t_generic += se2_gnss::timed(5000, &|| Ekf::new(&config).unwrap());
+        t_typed += typed(5000);
         t_fixed += hand_written(5000);
     }
+    let per_step = |t: Duration| t.as_secs_f64() / 100_000.0 * 1e6;
     println!(
-        "ekf_step_se2_gnss: generic {:.3} µs/step, hand-written {:.3} µs/step, ratio {:.2} (20 interleaved rounds of 5000 steps)",
-        t_generic.as_secs_f64() / 100_000.0 * 1e6,
-        t_fixed.as_secs_f64() / 100_000.0 * 1e6,
-        t_generic.as_secs_f64() / t_fixed.as_secs_f64()
+        "ekf_step_se2_gnss: generic {:.3} µs/step, typed {:.3} µs/step, hand-written {:.3} µs/step; generic/hand-written {:.2}, typed/hand-written {:.2} (20 interleaved rounds of 5000 steps)",
+        per_step(t_generic),
+        per_step(t_typed),
+        per_step(t_fixed),
+        t_generic.as_secs_f64() / t_fixed.as_secs_f64(),
+        t_typed.as_secs_f64() / t_fixed.as_secs_f64()
     );
 }
 

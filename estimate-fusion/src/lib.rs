@@ -26,8 +26,10 @@ pub mod ekf;
 pub mod gating;
 pub mod rts;
 pub mod sigma_points;
+pub mod typed_ekf;
 pub mod ukf;
 
 pub use ekf::{Ekf, EkfConfig, EkfSettings, Innovation, RejectReason, Rejection};
 pub use gating::{Gate, Threshold};
+pub use typed_ekf::{TypedEkf, TypedEkfError, UpdateOutcome};
 pub use ukf::UkfConfig;

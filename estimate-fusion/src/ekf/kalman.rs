@@ -74,10 +74,10 @@ pub fn gain_into(
     Some(d2)
 }
 
-/// The fixed-size gain shared by [`gain_into`] and [`update_into`]: `P`, `H`, `R`, `ν` read
-/// once into stack matrices, `S = H P Hᵀ + R` symmetrised, `d² = νᵀ S⁻¹ ν` and
-/// `K = P Hᵀ S⁻¹`; `None` when `S` is not positive definite.
-struct FixedGain<const N: usize, const M: usize> {
+/// The fixed-size gain shared by [`gain_into`], [`update_into`] and the typed filter
+/// ([`TypedEkf`](crate::TypedEkf)): `P`, `H`, `R`, `ν` on stack matrices, `S = H P Hᵀ + R`
+/// symmetrised, `d² = νᵀ S⁻¹ ν` and `K = P Hᵀ S⁻¹`; `None` when `S` is not positive definite.
+pub(crate) struct FixedGain<const N: usize, const M: usize> {
     p: SMatrix<f64, N, N>,
     h: SMatrix<f64, M, N>,
     r: SMatrix<f64, M, M>,
@@ -93,10 +93,21 @@ impl<const N: usize, const M: usize> FixedGain<N, M> {
         rcov: &DMatrix<f64>,
         nu: &DVector<f64>,
     ) -> Option<Self> {
-        let p = SMatrix::<f64, N, N>::from_column_slice(p.as_slice());
-        let h = SMatrix::<f64, M, N>::from_column_slice(h.as_slice());
-        let r = SMatrix::<f64, M, M>::from_column_slice(rcov.as_slice());
-        let nu = SVector::<f64, M>::from_column_slice(nu.as_slice());
+        Self::from_fixed(
+            SMatrix::from_column_slice(p.as_slice()),
+            SMatrix::from_column_slice(h.as_slice()),
+            SMatrix::from_column_slice(rcov.as_slice()),
+            SVector::from_column_slice(nu.as_slice()),
+        )
+    }
+
+    /// The gain from fixed-size `P`, `H`, `R` and `ν`.
+    pub(crate) fn from_fixed(
+        p: SMatrix<f64, N, N>,
+        h: SMatrix<f64, M, N>,
+        r: SMatrix<f64, M, M>,
+        nu: SVector<f64, M>,
+    ) -> Option<Self> {
         let pht = p * h.transpose();
         let s = h * pht + r;
         let s = (s + s.transpose()) * 0.5;
@@ -104,6 +115,23 @@ impl<const N: usize, const M: usize> FixedGain<N, M> {
         let d2 = nu.dot(&chol.solve(&nu));
         let k = chol.solve(&pht.transpose()).transpose();
         Some(Self { p, h, r, nu, k, d2 })
+    }
+
+    /// The innovation distance `d² = νᵀ S⁻¹ ν`.
+    pub(crate) fn d2(&self) -> f64 {
+        self.d2
+    }
+
+    /// The update step `δ = −K ν`.
+    pub(crate) fn step(&self) -> SVector<f64, N> {
+        -(self.k * self.nu)
+    }
+
+    /// The Joseph form `(I − K H) P (I − K H)ᵀ + K R Kᵀ` (Bakirci et al., eq. 32), symmetrised.
+    pub(crate) fn joseph(&self) -> SMatrix<f64, N, N> {
+        let ikh = SMatrix::<f64, N, N>::identity() - self.k * self.h;
+        let joseph = ikh * self.p * ikh.transpose() + self.k * self.r * self.k.transpose();
+        (joseph + joseph.transpose()) * 0.5
     }
 }
 
@@ -176,19 +204,17 @@ fn update_fixed<const N: usize, const M: usize>(
     delta_out: &mut DVector<f64>,
     joseph_out: &mut DMatrix<f64>,
 ) -> Option<f64> {
-    let FixedGain { p, h, r, nu, k, d2 } = FixedGain::<N, M>::new(p, h, rcov, nu)?;
-    let delta = -(k * nu);
-    let ikh = SMatrix::<f64, N, N>::identity() - k * h;
-    let joseph = ikh * p * ikh.transpose() + k * r * k.transpose();
-    let joseph = (joseph + joseph.transpose()) * 0.5;
-    write(k_out, N, M, k.as_slice());
+    let g = FixedGain::<N, M>::new(p, h, rcov, nu)?;
+    let delta = g.step();
+    let joseph = g.joseph();
+    write(k_out, N, M, g.k.as_slice());
     if delta_out.len() == N {
         delta_out.as_mut_slice().copy_from_slice(delta.as_slice());
     } else {
         *delta_out = DVector::from_column_slice(delta.as_slice());
     }
     write(joseph_out, N, N, joseph.as_slice());
-    Some(d2)
+    Some(g.d2)
 }
 
 /// The Joseph form `(I − K H) P (I − K H)ᵀ + K R Kᵀ`, symmetrised.
