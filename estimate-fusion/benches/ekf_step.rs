@@ -96,7 +96,7 @@ fn bench(c: &mut Criterion) {
         let start = Instant::now();
         for _ in 0..iters {
             let z = f.state().compose(&odometry()).translation() + fix() - Vector2::new(0.1, 0.0);
-            f.predict(black_box(&between), &q).unwrap();
+            f.predict_between(black_box(&between), &q).unwrap();
             let _ = f.update(&GnssPosition { z }, &r).unwrap();
             black_box(&f);
         }

@@ -17,7 +17,9 @@
 //! [`PREDICTION_ITERATIONS`] steps) until `r ≈ 0` — for the between residual the first step
 //! lands on `X̂ · Z` —, then with `J = ∂r/∂δ`, `J' = ∂r/∂δ'` (square, invertible) and `Σ` the
 //! residual's noise covariance, `0 ≈ J δ + J' δ' + w` gives the transition `F = −J'⁻¹ J` and
-//! `P' = F P Fᵀ + J'⁻¹ Σ J'⁻ᵀ`. [`TypedEkf::predict_with`] takes a user's own motion model as
+//! `P' = F P Fᵀ + J'⁻¹ Σ J'⁻ᵀ`. [`TypedEkf::predict_between`] starts odometry at its solution
+//! `X̂ · Z` (no Gauss-Newton step, the dynamic filter's prediction from a sensor's guess).
+//! [`TypedEkf::predict_with`] takes a user's own motion model as
 //! the new mean, its transition Jacobian `F = ∂δ'/∂δ` and process noise `Q`: `P' = F P Fᵀ + Q`.
 //!
 //! **Update from a measurement residual** `r(X)` with noise covariance `R`: `H = ∂r/∂δ`,
@@ -34,13 +36,10 @@
 //! a [`TypedEkfError`]; a gated measurement is [`UpdateOutcome::Gated`]. In every case but
 //! [`UpdateOutcome::Accepted`] the filter is left as it was.
 
-use estimate_core::{Residual1, Residual2};
+use estimate_core::{BetweenResidual, Residual1, Residual2};
 use estimate_manifold::LieGroup;
 use estimate_manifold::numerical::{DEFAULT_STEP, jacobian_to_vector};
 use nalgebra::SMatrix;
-
-#[cfg(doc)]
-use estimate_core::BetweenResidual;
 
 use crate::ekf::PREDICTION_ITERATIONS;
 use crate::ekf::kalman::FixedGain;
@@ -68,7 +67,7 @@ const SYMMETRY_TOLERANCE: f64 = 1e-9;
 /// // Odometry: one metre forward.
 /// let odometry = BetweenResidual::new(SE2::new(1.0, 0.0, 0.0));
 /// let q = Matrix3::from_diagonal(&Vector3::new(0.05f64.powi(2), 0.05f64.powi(2), 0.01f64.powi(2)));
-/// ekf.predict(&odometry, &q)?;
+/// ekf.predict_between(&odometry, &q)?;
 /// assert!((ekf.state().x() - 1.0).abs() < 1e-12);
 /// // A pose fix.
 /// let fix = PriorResidual::new(SE2::new(1.1, 0.0, 0.0));
@@ -194,6 +193,21 @@ impl<M: LieGroup<D>, const D: usize> TypedEkf<M, D> {
         Z: Residual2<D, D, D, A = M, B = M>,
     {
         self.predict_from(motion, noise, self.x)
+    }
+
+    /// Predicts from odometry, the [`BetweenResidual`] `r = Log(Z⁻¹ X⁻¹ X')` with noise
+    /// covariance `noise`: [`predict_from`](Self::predict_from) the guess `X̂ · Z`, which solves
+    /// `r = 0`, so the Gauss-Newton ends at its first evaluation (as the dynamic filter's
+    /// prediction from a sensor's guess does) and `F = Ad(Z⁻¹)`, `P' = F P Fᵀ + Σ` to rounding.
+    ///
+    /// # Errors
+    /// As [`predict_from`](Self::predict_from).
+    pub fn predict_between(
+        &mut self,
+        odometry: &BetweenResidual<M, D>,
+        noise: &SMatrix<f64, D, D>,
+    ) -> Result<(), TypedEkfError> {
+        self.predict_from(odometry, noise, self.x.compose(odometry.measured()))
     }
 
     /// As [`predict`](Self::predict), the Gauss-Newton on `X'` starting from `guess` (as the

@@ -277,6 +277,10 @@ fn rejections_return_typed_errors_and_leave_the_filter_unchanged() {
         ekf.predict(&nan_odo, &q),
         Err(TypedEkfError::NonFinite { .. })
     ));
+    assert!(matches!(
+        ekf.predict_between(&nan_odo, &q),
+        Err(TypedEkfError::NonFinite { .. })
+    ));
     let odo = BetweenResidual::new(SE2::new(0.1, 0.0, 0.0));
     assert!(matches!(
         ekf.predict(&odo, &-q),
@@ -331,7 +335,7 @@ fn nees_of_a_simulated_se2_run_is_inside_the_95_percent_bounds() {
         for slot in &mut nees {
             truth = truth.compose(&u);
             let z = sample_gaussian(&u, &q, &mut rng).unwrap();
-            ekf.predict(&BetweenResidual::new(z), &q).unwrap();
+            ekf.predict_between(&BetweenResidual::new(z), &q).unwrap();
             let noisy = sample_gaussian(&Rn(truth.translation()), &r, &mut rng).unwrap();
             let outcome = ekf.update(&GnssPosition { z: noisy.0 }, &r).unwrap();
             assert!(matches!(outcome, UpdateOutcome::Accepted { .. }));
