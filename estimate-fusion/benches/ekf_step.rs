@@ -5,7 +5,8 @@
 //! `P ← Ad(Z⁻¹) P Ad(Z⁻¹)ᵀ + Q`, Joseph-form update, χ² gate, covariance reset `J_r(δ)`).
 //!
 //! After criterion's report the generic/hand-written and typed/hand-written ratios are printed
-//! from interleaved rounds of the three (so all see the same machine load).
+//! from interleaved rounds of the three (so all see the same machine load): of the mean times,
+//! and of each filter's fastest round (robust to other processes preempting a round).
 //!
 //! `cargo bench -p estimate-fusion --bench ekf_step -- --warm-up-time 1 --measurement-time 3`
 #![allow(missing_docs, clippy::unwrap_used)]
@@ -15,6 +16,7 @@ mod se2_gnss;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use estimate_core::BetweenResidual;
+use estimate_fusion::typed_ekf::Covariance;
 use estimate_fusion::{Ekf, EkfConfig, TypedEkf};
 use estimate_manifold::{LieGroup, SE2};
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
@@ -91,13 +93,14 @@ fn bench(c: &mut Criterion) {
     // The typed filter on the same residuals (the odometry's built once, as the hand-written
     // filter's constant `Z`; the fix as the hand-written one's, from the filter's prediction).
     let between = BetweenResidual::new(odometry());
+    let (q_typed, r_typed) = (Covariance::new(q).unwrap(), Covariance::new(r).unwrap());
     let typed = |iters: u64| {
-        let mut f = TypedEkf::new(SE2::identity(), p0).unwrap();
+        let mut f = TypedEkf::new(SE2::identity(), Covariance::new(p0).unwrap()).unwrap();
         let start = Instant::now();
         for _ in 0..iters {
             let z = f.state().compose(&odometry()).translation() + fix() - Vector2::new(0.1, 0.0);
-            f.predict_between(black_box(&between), &q).unwrap();
-            let _ = f.update(&GnssPosition { z }, &r).unwrap();
+            f.predict_between(black_box(&between), &q_typed).unwrap();
+            let _ = f.update(&GnssPosition { z }, &r_typed).unwrap();
             black_box(&f);
         }
         start.elapsed()
@@ -106,22 +109,34 @@ fn bench(c: &mut Criterion) {
         b.iter_custom(typed);
     });
     group.finish();
-    // The ratios from interleaved rounds (each 5000 steps).
-    let (mut t_generic, mut t_typed, mut t_fixed) =
-        (Duration::ZERO, Duration::ZERO, Duration::ZERO);
-    for _ in 0..20 {
-        t_generic += se2_gnss::timed(5000, &|| Ekf::new(&config).unwrap());
-        t_typed += typed(5000);
-        t_fixed += hand_written(5000);
+    // The ratios from interleaved rounds of 1000 steps: of the total times, and of each
+    // filter's fastest round (the least disturbed by other processes on a loaded machine).
+    const ROUNDS: usize = 100;
+    const STEPS: u64 = 1000;
+    let (mut generic, mut typed_rounds, mut fixed) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..ROUNDS {
+        generic.push(se2_gnss::timed(STEPS, &|| Ekf::new(&config).unwrap()));
+        typed_rounds.push(typed(STEPS));
+        fixed.push(hand_written(STEPS));
     }
-    let per_step = |t: Duration| t.as_secs_f64() / 100_000.0 * 1e6;
+    let total =
+        |r: &[Duration]| r.iter().sum::<Duration>().as_secs_f64() / (ROUNDS as u64 * STEPS) as f64;
+    let best = |r: &[Duration]| r.iter().min().unwrap().as_secs_f64() / STEPS as f64;
+    let (generic, typed, fixed) = (&generic, &typed_rounds, &fixed);
     println!(
-        "ekf_step_se2_gnss: generic {:.3} µs/step, typed {:.3} µs/step, hand-written {:.3} µs/step; generic/hand-written {:.2}, typed/hand-written {:.2} (20 interleaved rounds of 5000 steps)",
-        per_step(t_generic),
-        per_step(t_typed),
-        per_step(t_fixed),
-        t_generic.as_secs_f64() / t_fixed.as_secs_f64(),
-        t_typed.as_secs_f64() / t_fixed.as_secs_f64()
+        "ekf_step_se2_gnss, {ROUNDS} interleaved rounds of {STEPS} steps: \
+         mean generic {:.3} µs/step, typed {:.3}, hand-written {:.3}: generic/hand-written {:.2}, typed/hand-written {:.2}; \
+         best round generic {:.3} µs/step, typed {:.3}, hand-written {:.3}: generic/hand-written {:.2}, typed/hand-written {:.2}",
+        total(generic) * 1e6,
+        total(typed) * 1e6,
+        total(fixed) * 1e6,
+        total(generic) / total(fixed),
+        total(typed) / total(fixed),
+        best(generic) * 1e6,
+        best(typed) * 1e6,
+        best(fixed) * 1e6,
+        best(generic) / best(fixed),
+        best(typed) / best(fixed),
     );
 }
 

@@ -17,9 +17,8 @@
 //! [`PREDICTION_ITERATIONS`] steps) until `r ≈ 0` — for the between residual the first step
 //! lands on `X̂ · Z` —, then with `J = ∂r/∂δ`, `J' = ∂r/∂δ'` (square, invertible) and `Σ` the
 //! residual's noise covariance, `0 ≈ J δ + J' δ' + w` gives the transition `F = −J'⁻¹ J` and
-//! `P' = F P Fᵀ + J'⁻¹ Σ J'⁻ᵀ`. [`TypedEkf::predict_between`] starts odometry at its solution
-//! `X̂ · Z` (no Gauss-Newton step, the dynamic filter's prediction from a sensor's guess).
-//! [`TypedEkf::predict_with`] takes a user's own motion model as
+//! `P' = F P Fᵀ + J'⁻¹ Σ J'⁻ᵀ`. [`TypedEkf::predict_between`] is the same for odometry in
+//! closed form (`X' = X̂ · Z`, `F = Ad(Z⁻¹)`). [`TypedEkf::predict_with`] takes a user's own motion model as
 //! the new mean, its transition Jacobian `F = ∂δ'/∂δ` and process noise `Q`: `P' = F P Fᵀ + Q`.
 //!
 //! **Update from a measurement residual** `r(X)` with noise covariance `R`: `H = ∂r/∂δ`,
@@ -31,10 +30,13 @@
 //! [`ekf::transport`](crate::ekf::transport)), symmetrised.
 //!
 //! A residual without an analytic Jacobian is differentiated by central differences, as the
-//! factor wrappers do. A non-finite residual, Jacobian or covariance, a covariance that is not
-//! symmetric positive definite, a singular `J'` or a step that would make the state non-finite is
-//! a [`TypedEkfError`]; a gated measurement is [`UpdateOutcome::Gated`]. In every case but
+//! factor wrappers do. Covariances are given as [`Covariance`]s, validated once when built
+//! (finite, symmetric, positive definite), as the dynamic filter's noise models are. A non-finite
+//! residual or Jacobian, a singular `J'` or a step that would make the state non-finite is a
+//! [`TypedEkfError`]; a gated measurement is [`UpdateOutcome::Gated`]. In every case but
 //! [`UpdateOutcome::Accepted`] the filter is left as it was.
+
+mod covariance;
 
 use estimate_core::{BetweenResidual, Residual1, Residual2};
 use estimate_manifold::LieGroup;
@@ -45,12 +47,11 @@ use crate::ekf::PREDICTION_ITERATIONS;
 use crate::ekf::kalman::FixedGain;
 use crate::gating::Gate;
 
+pub use covariance::Covariance;
+
 /// The prediction's Gauss-Newton stops when `max |r| ≤ PREDICTION_TOLERANCE · (1 + max |r|)`
 /// (the dynamic filter's test).
 const PREDICTION_TOLERANCE: f64 = 1e-14;
-
-/// The relative tolerance on `|C_ij − C_ji|` (of `max |C|`) of a covariance given as input.
-const SYMMETRY_TOLERANCE: f64 = 1e-9;
 
 /// The error-state EKF on one state `X ∈ M` of a Lie group with tangent dimension `D`. See the
 /// [module documentation](self) for the equations.
@@ -58,20 +59,19 @@ const SYMMETRY_TOLERANCE: f64 = 1e-9;
 /// # Example
 /// ```
 /// use estimate_core::{BetweenResidual, PriorResidual};
+/// use estimate_fusion::typed_ekf::Covariance;
 /// use estimate_fusion::{TypedEkf, UpdateOutcome};
 /// use estimate_manifold::{LieGroup, SE2};
-/// use nalgebra::{Matrix3, Vector3};
 ///
-/// let p0 = Matrix3::from_diagonal(&Vector3::new(0.01, 0.01, 0.0001));
-/// let mut ekf = TypedEkf::new(SE2::identity(), p0)?;
+/// let mut ekf = TypedEkf::new(SE2::identity(), Covariance::from_sigmas([0.1, 0.1, 0.01])?)?;
 /// // Odometry: one metre forward.
 /// let odometry = BetweenResidual::new(SE2::new(1.0, 0.0, 0.0));
-/// let q = Matrix3::from_diagonal(&Vector3::new(0.05f64.powi(2), 0.05f64.powi(2), 0.01f64.powi(2)));
+/// let q = Covariance::from_sigmas([0.05, 0.05, 0.01])?;
 /// ekf.predict_between(&odometry, &q)?;
 /// assert!((ekf.state().x() - 1.0).abs() < 1e-12);
 /// // A pose fix.
 /// let fix = PriorResidual::new(SE2::new(1.1, 0.0, 0.0));
-/// let outcome = ekf.update(&fix, &(Matrix3::identity() * 0.01))?;
+/// let outcome = ekf.update(&fix, &Covariance::from_sigmas([0.1; 3])?)?;
 /// assert!(matches!(outcome, UpdateOutcome::Accepted { .. }));
 /// assert!(ekf.state().x() > 1.0 && ekf.state().x() < 1.1);
 /// assert!(ekf.covariance()[(0, 0)] < 0.01);
@@ -114,7 +114,7 @@ pub enum TypedEkfError {
         /// What is not finite.
         what: &'static str,
     },
-    /// A covariance is not symmetric positive definite.
+    /// A covariance (a [`Covariance`], or `S = H P Hᵀ + R`) is not symmetric positive definite.
     #[error("typed EKF: {input}: {what} is not symmetric positive definite")]
     NotPositiveDefinite {
         /// The residual's name, or the constructor argument.
@@ -137,19 +137,17 @@ impl<M: LieGroup<D>, const D: usize> TypedEkf<M, D> {
     /// default gate (the 99 % χ² quantile of each residual's dimension).
     ///
     /// # Errors
-    /// [`TypedEkfError::NonFinite`] when `x` (its `Log`) or `p` is not finite,
-    /// [`TypedEkfError::NotPositiveDefinite`] when `p` is not symmetric positive definite.
-    pub fn new(x: M, p: SMatrix<f64, D, D>) -> Result<Self, TypedEkfError> {
+    /// [`TypedEkfError::NonFinite`] when `x` (its `Log`) is not finite.
+    pub fn new(x: M, p: Covariance<D>) -> Result<Self, TypedEkfError> {
         if !finite(x.log().as_slice()) {
             return Err(TypedEkfError::NonFinite {
                 input: "initial state".into(),
                 what: "the state's Log",
             });
         }
-        check_covariance(&p, "initial covariance", "the covariance")?;
         Ok(Self {
             x,
-            p,
+            p: *p.matrix(),
             gate: Gate::default(),
         })
     }
@@ -184,11 +182,7 @@ impl<M: LieGroup<D>, const D: usize> TypedEkf<M, D> {
     ///
     /// # Errors
     /// As [`predict_from`](Self::predict_from).
-    pub fn predict<Z>(
-        &mut self,
-        motion: &Z,
-        noise: &SMatrix<f64, D, D>,
-    ) -> Result<(), TypedEkfError>
+    pub fn predict<Z>(&mut self, motion: &Z, noise: &Covariance<D>) -> Result<(), TypedEkfError>
     where
         Z: Residual2<D, D, D, A = M, B = M>,
     {
@@ -196,38 +190,52 @@ impl<M: LieGroup<D>, const D: usize> TypedEkf<M, D> {
     }
 
     /// Predicts from odometry, the [`BetweenResidual`] `r = Log(Z⁻¹ X⁻¹ X')` with noise
-    /// covariance `noise`: [`predict_from`](Self::predict_from) the guess `X̂ · Z`, which solves
-    /// `r = 0`, so the Gauss-Newton ends at its first evaluation (as the dynamic filter's
-    /// prediction from a sensor's guess does) and `F = Ad(Z⁻¹)`, `P' = F P Fᵀ + Σ` to rounding.
+    /// covariance `noise`, in closed form: the solution of `r(X̂, X') = 0` is `X' = X̂ · Z`, where
+    /// `r = 0` makes the residual's Jacobians `J' = J_r⁻¹(0) = I` and `J = −Ad(X'⁻¹ X̂) = −Ad(Z⁻¹)`,
+    /// so `F = Ad(Z⁻¹)` and `P' = F P Fᵀ + Σ` — what [`predict`](Self::predict) (and the dynamic
+    /// filter) reach by Gauss-Newton, to rounding, at the cost of one composition
+    /// ([`LieGroup::compose_jac`], Solà et al. 2018, eqs. 165-166).
     ///
     /// # Errors
-    /// As [`predict_from`](Self::predict_from).
+    /// [`TypedEkfError::NonFinite`] for a non-finite odometry or predicted covariance.
     pub fn predict_between(
         &mut self,
         odometry: &BetweenResidual<M, D>,
-        noise: &SMatrix<f64, D, D>,
+        noise: &Covariance<D>,
     ) -> Result<(), TypedEkfError> {
-        self.predict_from(odometry, noise, self.x.compose(odometry.measured()))
+        let non_finite = |what| TypedEkfError::NonFinite {
+            input: odometry.name().to_owned(),
+            what,
+        };
+        if !finite(odometry.measured().log().as_slice()) {
+            return Err(non_finite("the measured odometry"));
+        }
+        let (next, f, _) = self.x.compose_jac(odometry.measured());
+        let p = symmetrised(f * self.p * f.transpose() + noise.matrix());
+        if !finite(p.as_slice()) {
+            return Err(non_finite("the predicted covariance"));
+        }
+        self.x = next;
+        self.p = p;
+        Ok(())
     }
 
     /// As [`predict`](Self::predict), the Gauss-Newton on `X'` starting from `guess` (as the
     /// dynamic filter starts from a sensor's initial guess).
     ///
     /// # Errors
-    /// [`TypedEkfError::NonFinite`] for a non-finite residual, Jacobian, noise or predicted
-    /// covariance, [`TypedEkfError::NotPositiveDefinite`] when `noise` is not symmetric positive
-    /// definite, [`TypedEkfError::Singular`] when `∂r/∂δ'` cannot be inverted.
+    /// [`TypedEkfError::NonFinite`] for a non-finite residual, Jacobian or predicted covariance,
+    /// [`TypedEkfError::Singular`] when `∂r/∂δ'` cannot be inverted.
     pub fn predict_from<Z>(
         &mut self,
         motion: &Z,
-        noise: &SMatrix<f64, D, D>,
+        noise: &Covariance<D>,
         guess: M,
     ) -> Result<(), TypedEkfError>
     where
         Z: Residual2<D, D, D, A = M, B = M>,
     {
         let name = || motion.name().to_owned();
-        check_covariance(noise, motion.name(), "the motion noise covariance")?;
         let mut next = guess;
         let mut iterations = 0;
         let (j_prev, j_new_inv) = loop {
@@ -255,8 +263,9 @@ impl<M: LieGroup<D>, const D: usize> TypedEkf<M, D> {
             iterations += 1;
         };
         let f = -(j_new_inv * j_prev);
-        let p =
-            symmetrised(f * (self.p * f.transpose()) + j_new_inv * noise * j_new_inv.transpose());
+        let p = symmetrised(
+            f * (self.p * f.transpose()) + j_new_inv * noise.matrix() * j_new_inv.transpose(),
+        );
         if !finite(p.as_slice()) {
             return Err(TypedEkfError::NonFinite {
                 input: name(),
@@ -273,14 +282,13 @@ impl<M: LieGroup<D>, const D: usize> TypedEkf<M, D> {
     /// `P' = F P Fᵀ + Q`.
     ///
     /// # Errors
-    /// [`TypedEkfError::NonFinite`] for a non-finite `x_new` (its `Log`), `f_jac`, `q` or
-    /// predicted covariance, [`TypedEkfError::NotPositiveDefinite`] when `q` is not symmetric
-    /// positive definite.
+    /// [`TypedEkfError::NonFinite`] for a non-finite `x_new` (its `Log`), `f_jac` or predicted
+    /// covariance.
     pub fn predict_with(
         &mut self,
         x_new: M,
         f_jac: &SMatrix<f64, D, D>,
-        q: &SMatrix<f64, D, D>,
+        q: &Covariance<D>,
     ) -> Result<(), TypedEkfError> {
         const INPUT: &str = "predict_with";
         if !(finite(x_new.log().as_slice()) && finite(f_jac.as_slice())) {
@@ -289,8 +297,7 @@ impl<M: LieGroup<D>, const D: usize> TypedEkf<M, D> {
                 what: "the new state or the transition Jacobian",
             });
         }
-        check_covariance(q, INPUT, "the process noise")?;
-        let p = symmetrised(f_jac * self.p * f_jac.transpose() + q);
+        let p = symmetrised(f_jac * self.p * f_jac.transpose() + q.matrix());
         if !finite(p.as_slice()) {
             return Err(TypedEkfError::NonFinite {
                 input: INPUT.into(),
@@ -306,13 +313,13 @@ impl<M: LieGroup<D>, const D: usize> TypedEkf<M, D> {
     /// form, `X ← X ⊕ δ` and the covariance reset (see the [module documentation](self)).
     ///
     /// # Errors
-    /// [`TypedEkfError::NonFinite`] for a non-finite residual, Jacobian, noise, innovation
-    /// distance or update, [`TypedEkfError::NotPositiveDefinite`] when `noise` or
-    /// `S = H P Hᵀ + R` is not symmetric positive definite.
+    /// [`TypedEkfError::NonFinite`] for a non-finite residual, Jacobian, innovation distance or
+    /// update, [`TypedEkfError::NotPositiveDefinite`] when `S = H P Hᵀ + R` is not positive
+    /// definite.
     pub fn update<Z, const R: usize>(
         &mut self,
         measurement: &Z,
-        noise: &SMatrix<f64, R, R>,
+        noise: &Covariance<R>,
     ) -> Result<UpdateOutcome, TypedEkfError>
     where
         Z: Residual1<D, R, A = M>,
@@ -322,7 +329,6 @@ impl<M: LieGroup<D>, const D: usize> TypedEkf<M, D> {
             input: name.to_owned(),
             what,
         };
-        check_covariance(noise, name, "the measurement noise covariance")?;
         let r = measurement.residual(&self.x);
         if !finite(r.as_slice()) {
             return Err(non_finite("the residual (a NaN measurement?)"));
@@ -333,12 +339,13 @@ impl<M: LieGroup<D>, const D: usize> TypedEkf<M, D> {
         if !finite(h.as_slice()) {
             return Err(non_finite("the Jacobian"));
         }
-        let gain = FixedGain::<D, R>::from_fixed(self.p, h, *noise, r).ok_or_else(|| {
-            TypedEkfError::NotPositiveDefinite {
-                input: name.to_owned(),
-                what: "the innovation covariance S = H P Hᵀ + R",
-            }
-        })?;
+        let gain =
+            FixedGain::<D, R>::from_fixed(self.p, h, *noise.matrix(), r).ok_or_else(|| {
+                TypedEkfError::NotPositiveDefinite {
+                    input: name.to_owned(),
+                    what: "the innovation covariance S = H P Hᵀ + R",
+                }
+            })?;
         let d2 = gain.d2();
         if !d2.is_finite() {
             return Err(non_finite("the innovation distance"));
@@ -365,34 +372,11 @@ impl<M: LieGroup<D>, const D: usize> TypedEkf<M, D> {
 }
 
 /// Whether every value is finite.
-fn finite(values: &[f64]) -> bool {
+pub(crate) fn finite(values: &[f64]) -> bool {
     values.iter().all(|v| v.is_finite())
 }
 
 /// `(C + Cᵀ) / 2`.
 fn symmetrised<const N: usize>(c: SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
     (c + c.transpose()) * 0.5
-}
-
-/// Checks that `c` is finite, symmetric (to [`SYMMETRY_TOLERANCE`]) and positive definite.
-fn check_covariance<const N: usize>(
-    c: &SMatrix<f64, N, N>,
-    input: &str,
-    what: &'static str,
-) -> Result<(), TypedEkfError> {
-    if !finite(c.as_slice()) {
-        return Err(TypedEkfError::NonFinite {
-            input: input.to_owned(),
-            what,
-        });
-    }
-    let tolerance = SYMMETRY_TOLERANCE * c.amax();
-    let symmetric = (0..N).all(|j| (j + 1..N).all(|i| (c[(i, j)] - c[(j, i)]).abs() <= tolerance));
-    if !symmetric || c.cholesky().is_none() {
-        return Err(TypedEkfError::NotPositiveDefinite {
-            input: input.to_owned(),
-            what,
-        });
-    }
-    Ok(())
 }

@@ -12,6 +12,7 @@ use estimate_core::{
     BetweenResidual, Estimator, Key, PriorResidual, Residual1, Residual2, SensorOutput,
 };
 use estimate_fusion::gating::Threshold;
+use estimate_fusion::typed_ekf::Covariance;
 use estimate_fusion::{Ekf, EkfConfig, Gate, TypedEkf, TypedEkfError, UpdateOutcome};
 use estimate_manifold::{Erased, LieGroup, Manifold, Rn, SE2, sample_gaussian};
 use models::{GnssPosition, LinearMotion, LinearObservation, between_se2, gnss, prior_se2};
@@ -27,6 +28,10 @@ fn diag3(sigmas: [f64; 3]) -> Matrix3<f64> {
     Matrix3::from_diagonal(&Vector3::from_iterator(sigmas.iter().map(|s| s * s)))
 }
 
+fn cov<const N: usize>(m: SMatrix<f64, N, N>) -> Covariance<N> {
+    Covariance::new(m).unwrap()
+}
+
 fn dynamic(m: &Matrix3<f64>) -> DMatrix<f64> {
     DMatrix::from_column_slice(3, 3, m.as_slice())
 }
@@ -39,9 +44,9 @@ enum Fix {
 
 #[test]
 fn typed_filter_matches_the_dynamic_ekf_on_se2_with_gnss() {
-    let q = diag3(ODO_SIGMA);
-    let r_gnss = Matrix2::identity() * GNSS_SIGMA * GNSS_SIGMA;
-    let r_pose = diag3([0.3, 0.3, 0.02]);
+    let q = cov(diag3(ODO_SIGMA));
+    let r_gnss = cov(Matrix2::identity() * GNSS_SIGMA * GNSS_SIGMA);
+    let r_pose = cov(diag3([0.3, 0.3, 0.02]));
     let config = EkfConfig {
         initial_sigma: Some(INITIAL_SIGMA.to_vec()),
         ..EkfConfig::default()
@@ -53,7 +58,7 @@ fn typed_filter_matches_the_dynamic_ekf_on_se2_with_gnss() {
         SensorOutput::new().with_initial(Key::new('x', 0), Box::new(Erased(x0))),
     )
     .unwrap();
-    let mut typed = TypedEkf::new(x0, diag3(INITIAL_SIGMA)).unwrap();
+    let mut typed = TypedEkf::new(x0, cov(diag3(INITIAL_SIGMA))).unwrap();
     let (mut accepted, mut gated) = (0, 0);
     for k in 0..60u64 {
         let t = k as f64;
@@ -65,9 +70,15 @@ fn typed_filter_matches_the_dynamic_ekf_on_se2_with_gnss() {
         let mut predict = SensorOutput::new().with_initial(x, Box::new(Erased(guess)));
         predict
             .factors
-            .push(between_se2(prev, x, odo, &dynamic(&q)));
+            .push(between_se2(prev, x, odo, &dynamic(q.matrix())));
         ekf.add(t + 1.0, predict).unwrap();
-        typed.predict(&BetweenResidual::new(odo), &q).unwrap();
+        // Both prediction paths: Gauss-Newton on the residual, and the closed form.
+        let between = BetweenResidual::new(odo);
+        if k % 2 == 0 {
+            typed.predict(&between, &q).unwrap();
+        } else {
+            typed.predict_between(&between, &q).unwrap();
+        }
         let offset = Vector2::new(0.3 * (0.7 * t).cos(), 0.2 * (0.4 * t).sin());
         let outlier = if k % 17 == 5 { 10.0 } else { 0.0 };
         let fix = if k % 10 == 3 {
@@ -82,7 +93,9 @@ fn typed_filter_matches_the_dynamic_ekf_on_se2_with_gnss() {
                 typed.update(&GnssPosition { z }, &r_gnss).unwrap()
             }
             Fix::Pose(z) => {
-                update.factors.push(prior_se2(x, z, &dynamic(&r_pose)));
+                update
+                    .factors
+                    .push(prior_se2(x, z, &dynamic(r_pose.matrix())));
                 typed.update(&PriorResidual::new(z), &r_pose).unwrap()
             }
         };
@@ -131,7 +144,8 @@ fn linear_gaussian_case_equals_the_closed_form_kalman_filter() {
     let h = SMatrix::<f64, 2, 4>::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
     let r = Matrix2::new(0.2, 0.05, 0.05, 0.1);
     let (mut m, mut p) = (Vector4::new(1.0, -2.0, 0.5, 0.3), Matrix4::identity() * 2.0);
-    let mut typed = TypedEkf::new(Rn(m), p)
+    let (qc, rc) = (cov(q), cov(r));
+    let mut typed = TypedEkf::new(Rn(m), cov(p))
         .unwrap()
         .with_gate(Gate::new(Threshold::Off));
     let mut by_jacobian = typed.clone();
@@ -150,9 +164,9 @@ fn linear_gaussian_case_equals_the_closed_form_kalman_filter() {
         m += kg * innovation;
         p = (Matrix4::identity() - kg * h) * p;
         // The typed filter, from the motion residual and from (F, Q) directly.
-        typed.predict(&motion, &q).unwrap();
+        typed.predict(&motion, &qc).unwrap();
         by_jacobian
-            .predict_with(Rn(f * by_jacobian.state().0), &f, &q)
+            .predict_with(Rn(f * by_jacobian.state().0), &f, &qc)
             .unwrap();
         let observation = LinearObservation {
             h,
@@ -160,7 +174,7 @@ fn linear_gaussian_case_equals_the_closed_form_kalman_filter() {
             name: "position",
         };
         for filter in [&mut typed, &mut by_jacobian] {
-            match filter.update(&observation, &r).unwrap() {
+            match filter.update(&observation, &rc).unwrap() {
                 UpdateOutcome::Accepted { d2: got } => assert!((got - d2).abs() < 1e-12),
                 gated => panic!("{gated:?} with the gate off"),
             }
@@ -206,8 +220,8 @@ impl Residual1<3, 1> for NanBeyond {
 #[test]
 fn rejections_return_typed_errors_and_leave_the_filter_unchanged() {
     let p0 = diag3([0.2, 0.2, 0.05]);
-    let mut ekf = TypedEkf::new(SE2::new(6.0, 0.0, 0.1), p0).unwrap();
-    let r = Matrix2::identity() * 0.01;
+    let mut ekf = TypedEkf::new(SE2::new(6.0, 0.0, 0.1), cov(p0)).unwrap();
+    let r = cov(Matrix2::identity() * 0.01);
     let unchanged = |ekf: &TypedEkf<SE2, 3>| {
         assert_eq!(*ekf.state(), SE2::new(6.0, 0.0, 0.1));
         assert_eq!(*ekf.covariance(), p0);
@@ -244,34 +258,36 @@ fn rejections_return_typed_errors_and_leave_the_filter_unchanged() {
         Err(TypedEkfError::NonFinite { ref input, .. }) if input == "gnss_position"
     ));
     assert!(matches!(
-        ekf.update(&NanBeyond, &SMatrix::<f64, 1, 1>::new(0.1)),
+        ekf.update(&NanBeyond, &cov(SMatrix::<f64, 1, 1>::new(0.1))),
         Err(TypedEkfError::NonFinite { .. })
     ));
     unchanged(&ekf);
-    // Non-PD, asymmetric and NaN noise.
-    let fix = GnssPosition {
-        z: Vector2::new(6.1, 0.0),
-    };
+    // Non-PD, asymmetric and NaN covariances are rejected when built.
     for bad in [
         Matrix2::new(0.01, 0.0, 0.0, -0.01),
         Matrix2::new(0.01, 0.005, 0.0, 0.01),
         Matrix2::new(0.0, 0.0, 0.0, 0.0),
     ] {
-        let err = ekf.update(&fix, &bad).unwrap_err();
+        let err = Covariance::new(bad).unwrap_err();
         assert!(
             matches!(err, TypedEkfError::NotPositiveDefinite { .. }),
             "{err}"
         );
-        assert!(err.to_string().contains("gnss_position"), "{err}");
     }
     assert!(matches!(
-        ekf.update(&fix, &Matrix2::new(f64::NAN, 0.0, 0.0, 0.01)),
+        Covariance::new(Matrix2::new(f64::NAN, 0.0, 0.0, 0.01)),
         Err(TypedEkfError::NonFinite { .. })
     ));
-    unchanged(&ekf);
-    // Predictions: NaN odometry, non-PD motion noise, a residual that does not determine the
+    assert!(matches!(
+        Covariance::from_sigmas([0.1, 0.0]),
+        Err(TypedEkfError::NotPositiveDefinite { .. })
+    ));
+    let fix = GnssPosition {
+        z: Vector2::new(6.1, 0.0),
+    };
+    // Predictions: NaN odometry, a residual that does not determine the
     // new state, a NaN transition.
-    let q = diag3(ODO_SIGMA);
+    let q = cov(diag3(ODO_SIGMA));
     let nan_odo = BetweenResidual::new(SE2::new(f64::NAN, 0.0, 0.0));
     assert!(matches!(
         ekf.predict(&nan_odo, &q),
@@ -282,10 +298,6 @@ fn rejections_return_typed_errors_and_leave_the_filter_unchanged() {
         Err(TypedEkfError::NonFinite { .. })
     ));
     let odo = BetweenResidual::new(SE2::new(0.1, 0.0, 0.0));
-    assert!(matches!(
-        ekf.predict(&odo, &-q),
-        Err(TypedEkfError::NotPositiveDefinite { .. })
-    ));
     let err = ekf.predict(&Blind, &q).unwrap_err();
     assert!(matches!(err, TypedEkfError::Singular { .. }), "{err}");
     assert!(err.to_string().contains("blind"));
@@ -298,11 +310,7 @@ fn rejections_return_typed_errors_and_leave_the_filter_unchanged() {
     unchanged(&ekf);
     // The constructor.
     assert!(matches!(
-        TypedEkf::new(SE2::identity(), -p0),
-        Err(TypedEkfError::NotPositiveDefinite { .. })
-    ));
-    assert!(matches!(
-        TypedEkf::new(SE2::new(f64::NAN, 0.0, 0.0), p0),
+        TypedEkf::new(SE2::new(f64::NAN, 0.0, 0.0), cov(p0)),
         Err(TypedEkfError::NonFinite { .. })
     ));
     // And after all that the filter still works.
@@ -319,24 +327,24 @@ fn nees_of_a_simulated_se2_run_is_inside_the_95_percent_bounds() {
     // GNSS z = t(X) + v, v ~ N(0, σ² I), the filter started at X₀ Exp(e), e ~ N(0, P₀).
     const RUNS: usize = 60;
     const STEPS: usize = 50;
-    let q = diag3([0.05, 0.02, 0.02]);
-    let p0 = diag3([0.5, 0.5, 0.1]);
-    let r = Matrix2::identity() * 0.3 * 0.3;
+    let q = cov(diag3([0.05, 0.02, 0.02]));
+    let p0 = cov(diag3([0.5, 0.5, 0.1]));
+    let r = cov(Matrix2::identity() * 0.3 * 0.3);
     let u = SE2::new(0.5, 0.0, 0.08);
     let mut rng = StdRng::seed_from_u64(20_261_215);
     let mut nees = vec![0.0; STEPS];
     for _ in 0..RUNS {
         let mut truth = SE2::new(1.0, 2.0, 0.5);
-        let start = sample_gaussian(&truth, &p0, &mut rng).unwrap();
+        let start = sample_gaussian(&truth, p0.matrix(), &mut rng).unwrap();
         // The gate off: every fix is drawn from the model, none is an outlier.
         let mut ekf = TypedEkf::new(start, p0)
             .unwrap()
             .with_gate(Gate::new(Threshold::Off));
         for slot in &mut nees {
             truth = truth.compose(&u);
-            let z = sample_gaussian(&u, &q, &mut rng).unwrap();
+            let z = sample_gaussian(&u, q.matrix(), &mut rng).unwrap();
             ekf.predict_between(&BetweenResidual::new(z), &q).unwrap();
-            let noisy = sample_gaussian(&Rn(truth.translation()), &r, &mut rng).unwrap();
+            let noisy = sample_gaussian(&Rn(truth.translation()), r.matrix(), &mut rng).unwrap();
             let outcome = ekf.update(&GnssPosition { z: noisy.0 }, &r).unwrap();
             assert!(matches!(outcome, UpdateOutcome::Accepted { .. }));
             let e = truth.minus(ekf.state());
