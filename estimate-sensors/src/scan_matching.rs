@@ -27,6 +27,7 @@
 pub mod correlative;
 pub mod correspondence;
 pub mod covariance;
+pub mod limit_cycle;
 pub mod point_to_line;
 pub mod point_to_point;
 
@@ -36,6 +37,7 @@ use serde::{Deserialize, Serialize};
 
 pub use correlative::{CorrelativeConfig, SearchWindow, correlative_search};
 pub use correspondence::{KdTree2, Kernel, ZhangRejection};
+pub use limit_cycle::LimitCycle;
 pub use point_to_line::{CovarianceMode, PointToLineIcp, PolylineConfig, ReferencePolyline};
 pub use point_to_point::{PointToPointIcp, weighted_svd_alignment};
 
@@ -57,6 +59,11 @@ pub struct Alignment {
     /// `(x, y, ℓ θ)`, `ℓ` the RMS radius of the current points, so the three are in the same
     /// units [1/m² per unit weight]; their ratio is the degeneracy test of [`covariance`].
     pub hessian_eigenvalues: Vector3<f64>,
+    /// Set when the re-association loop ended on a correspondence limit cycle and the pose is
+    /// the cycle's lowest-cost iterate (then polished on its correspondences); `covariance`
+    /// includes the cycle's scatter. See [`limit_cycle`].
+    #[serde(default)]
+    pub limit_cycle: Option<LimitCycle>,
 }
 
 /// Why a scan match failed.
@@ -81,7 +88,9 @@ pub enum MatchError {
         /// Unit eigenvector of the smallest eigenvalue, in the scaled tangent `(x, y, ℓ θ)`.
         direction: Vector3<f64>,
     },
-    /// The iteration cap was reached with the last update still above the tolerances.
+    /// The iteration cap was reached with the last update still above the tolerances, or the
+    /// loop ended on a correspondence limit cycle wider than [`IcpConfig::max_cycle_spread`]
+    /// (then `last_change` is that spread).
     #[error("not converged after {iterations} iterations (last change {last_change:e})")]
     NotConverged {
         /// Iterations run.
@@ -131,6 +140,10 @@ pub struct IcpConfig {
     /// between equally good correspondence sets (the pose moves less than the tolerances × this
     /// factor); the run stops there as converged.
     pub cycle_factor: f64,
+    /// Largest spread of a correspondence limit cycle (in units of the tolerances, the
+    /// convergence test's measure) for which its lowest-cost iterate is accepted
+    /// ([`limit_cycle`]); a wider cycle is [`MatchError::NotConverged`].
+    pub max_cycle_spread: f64,
     /// Fewest correspondences accepted at the solution.
     pub min_correspondences: usize,
     /// Smallest fraction of current points that must be inliers at the solution.
@@ -150,6 +163,7 @@ impl Default for IcpConfig {
             translation_tolerance: 1e-4,
             rotation_tolerance: 1e-5,
             cycle_factor: 20.0,
+            max_cycle_spread: 100.0,
             rejection: ZhangRejection::default(),
             kernel: Kernel::None,
             min_correspondences: 20,
@@ -173,6 +187,9 @@ impl IcpConfig {
         }
         if !(self.translation_tolerance > 0.0 && self.rotation_tolerance > 0.0) {
             return bad("tolerances must be positive");
+        }
+        if self.max_cycle_spread.is_nan() || self.max_cycle_spread < 0.0 {
+            return bad("max_cycle_spread must be non-negative");
         }
         if !(0.0..=1.0).contains(&self.min_inlier_fraction) {
             return bad("min_inlier_fraction must be in [0, 1]");

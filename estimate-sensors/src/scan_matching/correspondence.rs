@@ -188,13 +188,14 @@ impl ZhangRejection {
     /// The next `D_max` from the distances of the current pairs (those `≤ dmax` are used).
     #[must_use]
     pub fn update(&self, distances: &[f64], dmax: f64) -> f64 {
-        let mut accepted: Vec<f64> = distances.iter().copied().filter(|d| *d <= dmax).collect();
-        if accepted.len() < 2 {
+        let accepted = || distances.iter().copied().filter(|d| *d <= dmax);
+        let count = accepted().count();
+        if count < 2 {
             return dmax;
         }
-        let n = accepted.len() as f64;
-        let mu = accepted.iter().sum::<f64>() / n;
-        let var = accepted.iter().map(|d| (d - mu) * (d - mu)).sum::<f64>() / (n - 1.0);
+        let n = count as f64;
+        let mu = accepted().sum::<f64>() / n;
+        let var = accepted().map(|d| (d - mu) * (d - mu)).sum::<f64>() / (n - 1.0);
         let sigma = var.sqrt();
         let d = self.resolution;
         let next = if mu < d {
@@ -204,8 +205,9 @@ impl ZhangRejection {
         } else if mu < 6.0 * d {
             mu + sigma
         } else {
-            let mid = accepted.len() / 2;
-            let (_, m, _) = accepted.select_nth_unstable_by(mid, f64::total_cmp);
+            let mut sorted: Vec<f64> = accepted().collect();
+            let mid = sorted.len() / 2;
+            let (_, m, _) = sorted.select_nth_unstable_by(mid, f64::total_cmp);
             *m
         };
         next.max(self.min_dmax)

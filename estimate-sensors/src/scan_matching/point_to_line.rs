@@ -16,6 +16,12 @@
 //! `(Σ wᵢ Jᵢᵀ Jᵢ) ξ = −Σ wᵢ Jᵢᵀ rᵢ` and sets `X ← X · Exp(ξ)`. Censi solves the same metric in
 //! closed form with a Lagrange multiplier; Gauss-Newton with re-association each step has the
 //! same quadratic convergence near the solution.
+//!
+//! When the re-association flips between correspondence sets (a limit cycle, see
+//! [`super::limit_cycle`]) the run continues from the cycle's lowest-cost iterate and reports it
+//! in [`Alignment::limit_cycle`](super::Alignment::limit_cycle), or fails with
+//! [`MatchError::NotConverged`] when the cycle is wider than
+//! [`IcpConfig::max_cycle_spread`](super::IcpConfig::max_cycle_spread).
 
 use estimate_manifold::{LieGroup, SE2};
 use nalgebra::{Matrix3, Point2, RowVector3, Vector2, Vector3};
@@ -23,6 +29,7 @@ use parry2d_f64::shape::{CompositeShapeRef, Polyline, SegmentPointLocation};
 use serde::{Deserialize, Serialize};
 
 use super::covariance::{check_degeneracy, hessian_covariance};
+use super::limit_cycle::{CycleDetector, CycleOutcome, Visit};
 use super::{
     Alignment, IcpConfig, MatchError, ScanMatcher, check_inputs, converged, rms_radius, seed_pose,
 };
@@ -371,12 +378,15 @@ impl ScanMatcher for PointToLineIcp {
         let mut dmax = cfg.rejection.initial_dmax;
         let mut matches = Vec::with_capacity(current.len());
         let mut iterations = 0;
+        let mut cycle = None;
         // Two phases: all segments (the widest basin), then from that solution without the
         // corner segments and chain ends (see `PolylineConfig::corner_angle`) to remove their bias.
         for strict in [false, true] {
             let mut done_ok = false;
             let mut last_change = f64::INFINITY;
             let mut phase_iterations = 0;
+            let mut visits = CycleDetector::default();
+            cycle = None;
             while phase_iterations < cfg.max_iterations {
                 iterations += 1;
                 phase_iterations += 1;
@@ -389,6 +399,11 @@ impl ScanMatcher for PointToLineIcp {
                     &mut matches,
                     needed,
                 )?;
+                visits.record(Visit {
+                    pose,
+                    cost: pass.ss / pass.n as f64,
+                    dmax,
+                });
                 check_degeneracy(&pass.h, ell, cfg.degeneracy_ratio)?;
                 let Some(step) = pass.h.cholesky().map(|c| c.solve(&(-pass.g))) else {
                     return Err(MatchError::Degenerate {
@@ -408,6 +423,26 @@ impl ScanMatcher for PointToLineIcp {
                 if done {
                     done_ok = true;
                     break;
+                }
+                let at_cap = phase_iterations == cfg.max_iterations;
+                let detected = visits
+                    .revisit(cfg, &pose)
+                    .or_else(|| at_cap.then(|| visits.stagnation(cfg)).flatten());
+                match detected {
+                    Some(CycleOutcome::Best(best, found)) => {
+                        pose = best.pose;
+                        dmax = best.dmax;
+                        cycle = Some(found);
+                        done_ok = true;
+                        break;
+                    }
+                    Some(CycleOutcome::TooWide(spread)) => {
+                        return Err(MatchError::NotConverged {
+                            iterations,
+                            last_change: spread,
+                        });
+                    }
+                    None => {}
                 }
             }
             if !done_ok {
@@ -431,7 +466,7 @@ impl ScanMatcher for PointToLineIcp {
         // fixed least-squares problem whose minimum the covariance describes: solve it.
         let (pose, pass) = refine_fixed(current, pose, &mut matches, pass);
         let eig = check_degeneracy(&pass.h, ell, cfg.degeneracy_ratio)?;
-        let covariance = match self.covariance {
+        let mut covariance = match self.covariance {
             CovarianceMode::Hessian => hessian_covariance(&pass.h, pass.ss, pass.n)?,
             CovarianceMode::Censi { range_sigma } => censi_covariance(
                 &polyline,
@@ -443,6 +478,9 @@ impl ScanMatcher for PointToLineIcp {
                 range_sigma,
             )?,
         };
+        if let Some(c) = &cycle {
+            covariance += c.scatter;
+        }
         Ok(Alignment {
             // Unit rotation: the guess may carry the rounding drift of a chain of compositions.
             pose: pose.normalized(),
@@ -451,6 +489,7 @@ impl ScanMatcher for PointToLineIcp {
             rms: (pass.ss_plain / pass.n as f64).sqrt(),
             inlier_fraction: pass.n as f64 / current.len() as f64,
             hessian_eigenvalues: eig,
+            limit_cycle: cycle,
         })
     }
 }

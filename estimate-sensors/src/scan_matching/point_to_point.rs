@@ -20,10 +20,14 @@ use super::{
 };
 
 /// The closed-form minimiser of `Σ wᵢ ‖qᵢ − (R pᵢ + T)‖²` (seed 001, eq. 6 and the steps after
-/// it; Arun, Huang & Blostein 1987):
-/// `H = Σ wᵢ (pᵢ − p_c)(qᵢ − q_c)ᵀ` with weighted centroids `p_c`, `q_c`; `H = U Ω Vᵀ`;
-/// `R = V Uᵀ`, with the last column of `V` negated when `det(V Uᵀ) = −1` (a reflection, possible
-/// for collinear or noisy sets); `T = q_c − R p_c`.
+/// it; Arun, Huang & Blostein 1987): with weighted centroids `p_c`, `q_c` and the cross-covariance
+/// `H = Σ wᵢ (pᵢ − p_c)(qᵢ − q_c)ᵀ`, the rotation maximises `tr(R H)`; the seed's SVD
+/// `H = U Ω Vᵀ`, `R = V Uᵀ` (last column of `V` negated when `det(V Uᵀ) = −1`, a reflection) is
+/// that maximiser over proper rotations. In 2-D it has a closed form: with
+/// `R(θ) = [[cos θ, −sin θ], [sin θ, cos θ]]`,
+/// `tr(R H) = cos θ (H₀₀ + H₁₁) + sin θ (H₀₁ − H₁₀)`, maximal at
+/// `θ = atan2(H₀₁ − H₁₀, H₀₀ + H₁₁)` (the same rotation as the SVD's, without the decomposition);
+/// then `T = q_c − R p_c`.
 ///
 /// Returns `None` when the weights sum to zero or the sizes differ.
 #[must_use]
@@ -43,21 +47,19 @@ pub fn weighted_svd_alignment(p: &[Point2<f64>], q: &[Point2<f64>], w: &[f64]) -
     }
     pc /= sw;
     qc /= sw;
-    let mut h = Matrix2::zeros();
+    let (mut h00, mut h01, mut h10, mut h11) = (0.0, 0.0, 0.0, 0.0);
     for ((pi, qi), wi) in p.iter().zip(q).zip(w) {
         if *wi > 0.0 {
-            h += (pi.coords - pc) * (qi.coords - qc).transpose() * *wi;
+            let (a, b) = (pi.coords - pc, qi.coords - qc);
+            h00 += *wi * a.x * b.x;
+            h01 += *wi * a.x * b.y;
+            h10 += *wi * a.y * b.x;
+            h11 += *wi * a.y * b.y;
         }
     }
-    let svd = h.svd(true, true);
-    let u = svd.u?;
-    let mut v = svd.v_t?.transpose();
-    if (v * u.transpose()).determinant() < 0.0 {
-        v.column_mut(1).neg_mut();
-    }
-    let r = v * u.transpose();
-    let theta = r[(1, 0)].atan2(r[(0, 0)]);
-    let t = qc - r * pc;
+    let theta = (h01 - h10).atan2(h00 + h11);
+    let (s, c) = theta.sin_cos();
+    let t = qc - Matrix2::new(c, -s, s, c) * pc;
     Some(SE2::new(t.x, t.y, theta))
 }
 
@@ -77,19 +79,28 @@ impl PointToPointIcp {
 }
 
 /// One correspondence pass: for each current point its closest reference point and distance.
+/// `pairs` holds the previous pass's pairs (or is empty): the distance to the previous closest
+/// point bounds the search (a bounded nearest-neighbour query prunes most of the tree, and the
+/// previous point is always within the bound, so the result is the unbounded query's).
 fn correspond(
     tree: &KdTree2,
+    reference: &[Point2<f64>],
     current: &[Point2<f64>],
     pose: &SE2,
     moved: &mut Vec<Point2<f64>>,
     pairs: &mut Vec<Option<(usize, f64)>>,
 ) {
     moved.clear();
-    pairs.clear();
-    for c in current {
+    pairs.resize(current.len(), None);
+    for (c, pair) in current.iter().zip(pairs.iter_mut()) {
         let p = Point2::from(pose.act(&c.coords));
         moved.push(p);
-        pairs.push(tree.nearest(&p, f64::INFINITY));
+        let bound = pair.map_or(f64::INFINITY, |(j, _)| {
+            (reference[j] - p).norm() * (1.0 + 1e-12) + f64::MIN_POSITIVE
+        });
+        *pair = tree
+            .nearest(&p, bound)
+            .or_else(|| pair.map(|(j, _)| (j, (reference[j] - p).norm())));
     }
 }
 
@@ -152,7 +163,7 @@ impl ScanMatcher for PointToPointIcp {
         let mut iterations = 0;
         while iterations < cfg.max_iterations {
             iterations += 1;
-            correspond(&tree, current, &pose, &mut moved, &mut pairs);
+            correspond(&tree, reference, current, &pose, &mut moved, &mut pairs);
             dist.clear();
             dist.extend(pairs.iter().map(|pr| pr.map_or(f64::INFINITY, |x| x.1)));
             dmax = cfg.rejection.update(&dist, dmax);
@@ -190,7 +201,7 @@ impl ScanMatcher for PointToPointIcp {
             });
         }
         // Final evaluation at the solution with the last gate.
-        correspond(&tree, current, &pose, &mut moved, &mut pairs);
+        correspond(&tree, reference, current, &pose, &mut moved, &mut pairs);
         dist.clear();
         dist.extend(pairs.iter().map(|pr| pr.map_or(f64::INFINITY, |x| x.1)));
         let gated: Vec<bool> = dist.iter().map(|d| *d <= dmax).collect();
@@ -237,6 +248,7 @@ impl ScanMatcher for PointToPointIcp {
             rms: (ss_plain / n as f64).sqrt(),
             inlier_fraction: n as f64 / current.len() as f64,
             hessian_eigenvalues: eig,
+            limit_cycle: None,
         })
     }
 }
