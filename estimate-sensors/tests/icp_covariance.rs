@@ -8,6 +8,15 @@
 //! closed form with the true range σ is then at 3.15 / 3.61 (bounds [2.67, 3.35]). The residual-
 //! variance forms stay optimistic: Zhang's iterated `D_max` gate truncates the residuals at about
 //! 2σ, so σ̂ underestimates σ, and `σ̂²H⁻¹` also ignores that the reference is noisy.
+//!
+//! The 3.61 of the first pair (Censi, σ known): over 400 trials it is 3.40 (3.08 on the second
+//! pair); the Monte Carlo error covariance whitened by the mean claimed one has eigenvalues
+//! 1.22 / 1.02 / 1.15 (pair 2: 1.15 / 0.94 / 0.99), a roughly uniform 10-20 % excess spread
+//! in every direction with a mean error below 0.03σ, not one mis-modelled direction. The first-
+//! order formula holds the correspondences (segment choice, projection fraction, the `D_max`
+//! gated set) fixed; their dependence on the noise is what it misses. The `D_max` trimming by
+//! itself would make it conservative (a mean trimmed at ±2σ has variance 1.01 σ²/n against the
+//! formula's σ²/(0.95 n)), so no sign error or missing term in the derivation explains it.
 #![allow(clippy::unwrap_used)]
 
 use estimate_core::metrics::nees::nees_bounds;
