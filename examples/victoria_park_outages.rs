@@ -5,7 +5,10 @@
 //! cargo run --release --example victoria_park_outages [-- PIPELINE.toml]
 //! ```
 //!
-//! (default pipeline: `examples/pipelines/victoria_park_ekf.toml`.)
+//! (default pipeline: `examples/pipelines/victoria_park_ekf.toml`.) The pipeline
+//! `examples/pipelines/victoria_park_evaluation.toml` reports the same figures as metrics (the
+//! `gnss` sensor's `withhold` and the `fix_evaluation` output), for both backends in one run each
+//! with outages of every length placed by this rule, which the results page shows.
 //!
 //! 1. **Baseline run** (every fix offered to the filter): the NIS `rᵀ S⁻¹ r` of every applied GPS
 //!    update (2 dof) — its mean against the two-sided 95 % bounds of the mean of `N` χ²₂ values

@@ -175,3 +175,38 @@ fn the_imu_yaw_is_fused_with_its_offset_estimated() {
     let with = mean_rms("ekf_imu", &outage_rms("ekf_imu"));
     assert!(with < 5.0, "mean RMS {with} m with the IMU yaw");
 }
+
+#[test]
+fn the_fix_evaluation_output_reports_the_outage_error() {
+    // The same 30 s outage, withheld by the gnss sensor (`withhold`) instead of the source and
+    // evaluated by the `fix_evaluation` output: the same fixes, the same datum, the same states.
+    let outage = [T0 + 100.0, T0 + 130.0];
+    let (rms, worst, n) = outage_error("ekf", outage);
+    let config = PipelineConfig::load(root().join("examples/pipelines/husky_ekf.toml")).unwrap();
+    let mut v = serde_json::to_value(&config).unwrap();
+    v["outputs"] = serde_json::json!([{ "type": "fix_evaluation" }]);
+    assert_eq!(v["sensors"][1]["type"], "gnss");
+    v["sensors"][1]["withhold"] = serde_json::json!([outage]);
+    let config: PipelineConfig = serde_json::from_value(v).unwrap();
+    let outcome = Runner::new(config, ctx()).run().unwrap();
+    let m = &outcome.reports[0].metrics["withheld"];
+    let outage = &m["by_length"]["30s"];
+    eprintln!("Husky ekf, fix_evaluation of the 30 s outage from 100 s: {outage}");
+    assert_eq!(outage["fixes"], n);
+    assert_eq!(outage["outages"], 1);
+    assert_eq!(m["unmatched"], 0);
+    assert!(
+        (outage["rms"].as_f64().unwrap() - rms).abs() < 1e-9,
+        "{rms}"
+    );
+    assert!(
+        (outage["max"].as_f64().unwrap() - worst).abs() < 1e-9,
+        "{worst}"
+    );
+    // The gated fixes and the NIS of the used ones are reported for the page.
+    let metrics = &outcome.result.estimate.metrics;
+    let gated = &outcome.reports[0].metrics["gated"]["gnss_position"];
+    assert_eq!(gated["count"], metrics["rejected"]);
+    let nis = &outcome.reports[0].metrics["nis"]["gnss_position"];
+    assert!(nis["lower"].as_f64().unwrap() < 2.0 && 2.0 < nis["upper"].as_f64().unwrap());
+}

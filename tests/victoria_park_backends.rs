@@ -28,9 +28,10 @@ fn withheld_rms(backend: &str) -> (f64, usize) {
     let ctx = BuildContext::for_file(&file);
     let outcome = Runner::new(config.clone(), ctx.clone()).run().unwrap();
     let metrics = &outcome.result.estimate.metrics;
-    if let Some(nis) = metrics.get("nis") {
-        // The EKF's NIS per factor name, over the fixes it used (outside the outages).
-        let nis = &nis["gnss_position"];
+    {
+        // The NIS per factor name, over the fixes used (outside the outages): the EKF counts
+        // its updates, correlated fusion its GNSS fixes (the only updates here).
+        let nis = &metrics["nis"]["gnss_position"];
         eprintln!(
             "Victoria Park {backend}: GPS NIS mean {:.3} (95 % interval of the mean {}), {:.1} % of the fixes inside the per-fix χ²₂ 95 % interval, over {} fixes",
             nis["mean"].as_f64().unwrap(),
@@ -38,9 +39,19 @@ fn withheld_rms(backend: &str) -> (f64, usize) {
             100.0 * nis["fraction_inside"].as_f64().unwrap(),
             nis["n"]
         );
+        let applied = metrics
+            .get("updates")
+            .or_else(|| metrics.get("gnss_fixes"))
+            .unwrap();
+        assert_eq!(nis["n"], *applied, "every applied update is counted");
+        // The fixes the gate rejected are listed, as many as counted.
+        let gated = metrics
+            .get("rejected")
+            .or_else(|| metrics.get("gated"))
+            .unwrap();
         assert_eq!(
-            nis["n"], metrics["updates"],
-            "every applied update is counted"
+            metrics["rejected_list"].as_array().unwrap().len() as u64,
+            gated.as_u64().unwrap()
         );
     }
 

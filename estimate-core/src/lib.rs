@@ -45,8 +45,8 @@ pub use plugin::{
     Artifact, BuildContext, Estimate, Estimator, EstimatorConfig, EstimatorError, MotionConfig,
     MotionModel, Output, OutputConfig, OutputReport, PluginDescriptor, PluginInfo, RegistryError,
     RegistryProblem, Role, RunResult, RunStats, Sensor, SensorConfig, SensorContext, SensorError,
-    SensorOutput, Source, SourceConfig, SourceError, WriteError, check_plugins, check_registry,
-    find, names, plugins,
+    SensorOutput, Source, SourceConfig, SourceError, WithheldPosition, WriteError, check_plugins,
+    check_registry, find, names, plugins,
 };
 pub use residual::{
     BetweenResidual, BinaryFactor, FactorBuildError, PriorResidual, Residual1, Residual2,

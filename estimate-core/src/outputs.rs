@@ -6,6 +6,7 @@
 //! | `tum` | the estimated trajectory as TUM, covariances in `<path>.cov` | `path`, `covariance` |
 //! | `csv` | the trajectory as CSV (`t,x,y,z,qx,qy,qz,qw[,theta][,sigma_…]`) | `path` |
 //! | `metrics_json` | estimator metrics, run stats, ATE/RPE, NEES, final-pose error | `path`, `align`, `max_time_diff`, `rpe_delta` |
+//! | `fix_evaluation` | no-ground-truth evaluation: error at withheld fixes per outage length, NIS, gated fixes | `path`, `max_time_diff`, `list_gated` |
 //! | `plot` | an SVG/PNG figure: x-y paths, covariance ellipses, error vs time | `path`, `ellipse_every`, `width`, `height`, `align`, `title` |
 //!
 //! Relative paths resolve against the config file's directory; every file goes through
@@ -21,6 +22,7 @@
 
 mod csv;
 mod extract;
+mod fix_evaluation;
 mod metrics_json;
 mod plot;
 pub mod pose_view;
@@ -31,6 +33,7 @@ pub use extract::{
     ExtractError, Extracted, Skipped, extract_trajectory, kitti_reference_stamps,
     reference_trajectory,
 };
+pub use fix_evaluation::{FixEvaluationOutput, fix_evaluation};
 pub use metrics_json::{MetricsJsonOutput, run_metrics};
 pub use plot::PlotOutput;
 pub use pose_view::{PoseView, ViewedPose, view_pose};

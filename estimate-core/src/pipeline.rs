@@ -9,7 +9,7 @@ use std::time::Instant;
 use crate::{
     BuildContext, ConfigError, ConfigFormat, Estimator, EstimatorError, Measurement, MotionModel,
     Origin, Output, OutputReport, PipelineConfig, RunResult, RunStats, Sensor, SensorContext,
-    SensorError, SensorOutput, Source, Stream, StreamError, Timeline, WriteError,
+    SensorError, SensorOutput, Source, Stream, StreamError, Timeline, WithheldPosition, WriteError,
 };
 
 /// Why a run failed, and which exit code the command-line tool gives it
@@ -230,6 +230,7 @@ impl<'a> Runner<'a> {
         let truth = sources.iter().find_map(|source| source.truth());
         let mut timeline = Timeline::new();
         let mut stats = RunStats::default();
+        let mut withheld = Vec::new();
         for m in Stream::new(sources, self.config.stream.order) {
             let m = m?;
             stats.measurements += 1;
@@ -246,6 +247,7 @@ impl<'a> Runner<'a> {
                     estimator.as_mut(),
                     &mut timeline,
                     &m,
+                    &mut withheld,
                 )?;
             }
             if !used {
@@ -277,6 +279,7 @@ impl<'a> Runner<'a> {
             reference,
             truth,
             stats,
+            withheld,
         };
 
         self.notify(Progress::Writing);
@@ -368,14 +371,15 @@ impl Built {
     }
 }
 
-/// One sensor on one measurement: process, motion factors for the states it created, add.
-/// Returns the number of factors added.
+/// One sensor on one measurement: process, motion factors for the states it created, add; the
+/// measurements it withheld go to `withheld`. Returns the number of factors added.
 fn step(
     sensor: &mut dyn Sensor,
     motion: &mut Option<Box<dyn MotionModel>>,
     estimator: &mut dyn Estimator,
     timeline: &mut Timeline,
     m: &Measurement,
+    withheld: &mut Vec<WithheldPosition>,
 ) -> Result<usize, RunError> {
     let (output, created) = {
         let mut ctx = SensorContext::new(timeline, estimator.current());
@@ -387,7 +391,9 @@ fn step(
                 stamp: m.stamp,
                 error: Box::new(error),
             })?;
-        (output, ctx.into_created())
+        let (created, held) = ctx.into_parts();
+        withheld.extend(held);
+        (output, created)
     };
     let mut added = 0;
     if let Some(motion) = motion.as_mut() {

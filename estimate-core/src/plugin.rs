@@ -73,7 +73,9 @@ pub use error::{EstimatorError, SensorError, SourceError, WriteError};
 pub use registry::{
     PluginInfo, RegistryError, RegistryProblem, check_plugins, check_registry, find, names, plugins,
 };
-pub use result::{Artifact, Estimate, OutputReport, RunResult, RunStats, SensorOutput};
+pub use result::{
+    Artifact, Estimate, OutputReport, RunResult, RunStats, SensorOutput, WithheldPosition,
+};
 pub use traits::{
     Estimator, EstimatorConfig, MotionConfig, MotionModel, Output, OutputConfig, Sensor,
     SensorConfig, Source, SourceConfig,

@@ -29,6 +29,10 @@
 //! multipath is future work). The first state starts at its initial guess with covariance
 //! `diag(initial_sigmas)²`.
 //!
+//! Metrics (besides the counters): `nis`, the NIS `νᵀ S⁻¹ ν` of the applied updates per factor
+//! name ([`Nis`], as the EKF reports it), and `rejected_list`, the gated GNSS fixes (`stamp` of
+//! the state they were on, `factor`, `d2`), which the `fix_evaluation` output summarises.
+//!
 //! First-order choices: the fused covariance is kept in the tangent space of the odometry
 //! estimate (no reset Jacobian for the move `X ← X ⊕ K ν`, as in a standard error-state EKF),
 //! and all GNSS factors are fixes of *one* Gauss-Markov error process (two receivers with
@@ -44,9 +48,11 @@ use estimate_core::{
 use estimate_manifold::{Manifold, SE2};
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
 
 use crate::correlated::fuse_observed;
 use crate::cross_covariance::GaussMarkovCrossCovariance;
+use crate::ekf::Nis;
 
 /// The GNSS error model of [`CorrelatedFusionConfig`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -148,6 +154,8 @@ impl CorrelatedFusionConfig {
             pending: BTreeMap::new(),
             cross,
             counters: Counters::default(),
+            nis: Nis::default(),
+            gated: Vec::new(),
         })
     }
 }
@@ -196,6 +204,10 @@ pub struct CorrelatedFusion {
     pending: BTreeMap<Key, Vec<Box<dyn Factor>>>,
     cross: GaussMarkovCrossCovariance,
     counters: Counters,
+    /// NIS of the applied updates, per factor name.
+    nis: Nis,
+    /// The gated GNSS fixes: (stamp of the state, factor name, d²).
+    gated: Vec<(f64, String, f64)>,
 }
 
 fn failed(factor: &dyn Factor, e: impl core::fmt::Display) -> EstimatorError {
@@ -389,17 +401,20 @@ impl CorrelatedFusion {
             .ok_or_else(|| failed(f, "no covariance for the current state"))?;
         let innovation = -&eval.residual;
         let fused = fuse_observed(a, &b, &c, h, &innovation).map_err(|e| failed(f, e))?;
+        let d2 = fused
+            .innovation_covariance
+            .clone()
+            .cholesky()
+            .map_or(f64::INFINITY, |ch| innovation.dot(&ch.solve(&innovation)));
         if let (true, Some(gate)) = (is_gnss, &self.config.gate) {
-            let d2 = fused
-                .innovation_covariance
-                .clone()
-                .cholesky()
-                .map_or(f64::INFINITY, |ch| innovation.dot(&ch.solve(&innovation)));
             if d2 > gate.chi2 {
                 self.counters.gated += 1;
+                let stamp = self.current.and_then(|(_, t)| t).unwrap_or(f64::NAN);
+                self.gated.push((stamp, f.name().to_owned(), d2));
                 return Ok(());
             }
         }
+        self.nis.record(f.name(), m, d2);
         let step = Vector3::from_column_slice(fused.step.as_slice());
         self.values.insert(key, x.plus(&step));
         if use_cross {
@@ -460,6 +475,13 @@ impl Estimator for CorrelatedFusion {
         metrics.insert("other_updates".into(), c.other_updates.into());
         metrics.insert("dropped_factors".into(), (c.dropped + pending).into());
         metrics.insert("tau".into(), self.cross.tau().into());
+        metrics.insert("nis".into(), Value::Object(self.nis.to_json()));
+        let rejected: Vec<Value> = self
+            .gated
+            .iter()
+            .map(|(stamp, factor, d2)| json!({ "stamp": stamp, "factor": factor, "d2": d2 }))
+            .collect();
+        metrics.insert("rejected_list".into(), Value::Array(rejected));
         Ok(estimate)
     }
 }

@@ -4,7 +4,8 @@
 //! Per pipeline the page has a section named after the file, with the first paragraph of the
 //! file's leading `#` comment as its description, the command that reproduces its numbers, a
 //! table of the shown metrics (the `[monte_carlo] metrics`, or every metric) as mean ± std per
-//! variant with the number of runs, the paired differences against the baseline, the failed
+//! variant with the number of runs (the value alone for one run per variant), the paired differences against the baseline (with more than
+//! one run per variant), the failed
 //! runs, and links to the SVG/PNG files the kept runs wrote, copied next to the page (for
 //! `docs/results.md` into `docs/results/`) so that the page and its figures are committed
 //! together while the runs' own outputs stay in the ignored `out/`. Every number
@@ -127,7 +128,12 @@ pub fn section(
             let text = v.summary.get(&m).map_or_else(
                 || "–".to_owned(),
                 |s| {
-                    let mut t = format!("{} (n = {})", mean_std(s), s.n);
+                    // One run per variant: the value itself.
+                    let mut t = if mc.runs > 1 {
+                        format!("{} (n = {})", mean_std(s), s.n)
+                    } else {
+                        mean_std(s)
+                    };
                     if s.non_finite > 0 {
                         let _ = write!(t, ", {} non-finite", s.non_finite);
                     }
@@ -140,7 +146,8 @@ pub fn section(
     }
     out.push('\n');
 
-    if !outcome.paired.is_empty() {
+    // With one run per variant the differences are the table's own columns subtracted.
+    if !outcome.paired.is_empty() && mc.runs > 1 {
         let _ = writeln!(
             out,
             "Paired differences (variant − {}, run by run on the same seeds):\n",

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::{ConfigError, Key, Timeline, Values};
+use crate::{ConfigError, Key, Timeline, Values, WithheldPosition};
 
 /// Where a config came from, for resolving relative paths and naming the file in errors.
 ///
@@ -128,6 +128,7 @@ pub struct SensorContext<'a> {
     timeline: &'a mut Timeline,
     current: &'a Values,
     created: Vec<(f64, Key)>,
+    withheld: Vec<WithheldPosition>,
 }
 
 impl<'a> SensorContext<'a> {
@@ -137,6 +138,7 @@ impl<'a> SensorContext<'a> {
             timeline,
             current,
             created: Vec::new(),
+            withheld: Vec::new(),
         }
     }
 
@@ -197,5 +199,17 @@ impl<'a> SensorContext<'a> {
     #[must_use]
     pub fn into_created(self) -> Vec<(f64, Key)> {
         self.created
+    }
+
+    /// Records a measurement the sensor withheld from the estimator for evaluation (the runner
+    /// hands them to the outputs in [`RunResult::withheld`](crate::RunResult::withheld)).
+    pub fn withhold(&mut self, position: WithheldPosition) {
+        self.withheld.push(position);
+    }
+
+    /// Consumes the context, returning the states it created and the withheld measurements.
+    #[must_use]
+    pub fn into_parts(self) -> (Vec<(f64, Key)>, Vec<WithheldPosition>) {
+        (self.created, self.withheld)
     }
 }

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use estimate_manifold::DynManifold;
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Vector3};
 
 use crate::{Factor, Key, ReferenceConfig, Timeline, Trajectory, Values};
 
@@ -113,6 +113,43 @@ pub struct RunResult {
     pub truth: Option<Trajectory>,
     /// Counts and timing.
     pub stats: RunStats,
+    /// The positions the sensors withheld from the estimator to evaluate it
+    /// ([`SensorContext::withhold`](crate::SensorContext::withhold)), in stamp order.
+    pub withheld: Vec<WithheldPosition>,
+}
+
+/// A position measurement withheld from the estimator to evaluate the estimate where there is no
+/// ground truth (a GNSS fix inside an artificial outage): the `fix_evaluation` output compares
+/// it with the estimated antenna position `t + R·lever_arm` of the state nearest `stamp`.
+///
+/// # Example
+/// ```
+/// use estimate_core::WithheldPosition;
+/// use nalgebra::Vector3;
+/// let fix = WithheldPosition {
+///     sensor: "gps".into(),
+///     stamp: 612.4,
+///     position: Vector3::new(10.0, -3.0, 0.0),
+///     lever_arm: Vector3::zeros(),
+///     horizontal: true,
+///     interval: [610.0, 640.0],
+/// };
+/// assert!(fix.interval[0] <= fix.stamp && fix.stamp <= fix.interval[1]);
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct WithheldPosition {
+    /// The id of the sensor that withheld it.
+    pub sensor: String,
+    /// The measurement's stamp.
+    pub stamp: f64,
+    /// The measured position in the estimate's frame (for GNSS: ENU in the sensor's datum) [m].
+    pub position: Vector3<f64>,
+    /// Where the measured point is in the body frame (the antenna's lever arm) [m].
+    pub lever_arm: Vector3<f64>,
+    /// Compare the horizontal components `(x, y)` only (planar states, or GNSS height left out).
+    pub horizontal: bool,
+    /// The withholding interval `[t0, t1]` it fell in (the artificial outage).
+    pub interval: [f64; 2],
 }
 
 /// What an output did.

@@ -11,6 +11,7 @@
 //! datum = { lat = 42.375812, lon = -71.147395, alt = 7.3 }     # optional [deg, deg, m]
 //! gate = { chi2 = 11.34 }                           # optional
 //! state = "se2"                                     # or "se3", "imu"
+//! withhold = [[610.0, 640.0]]                       # optional: artificial outages [s]
 //! ```
 //!
 //! - Datum: from config, else the first valid fix (reported once on stderr); see [`Datum`].
@@ -45,10 +46,17 @@
 //!   [`LeverArmGnssResidual`] over `(X, l)` (name `gnss_lever_arm`), and the gate and the
 //!   initial guess use the current estimate `l̂`. A name the estimator does not declare stops the
 //!   run at the first fix with [`AugmentedStateError`](crate::augmented::AugmentedStateError).
+//! - `withhold = [[t0, t1], ...]`: artificial outages for an evaluation without ground truth. A
+//!   fix with `t0 ≤ stamp ≤ t1` adds nothing (no factor, no state) and is recorded, in this
+//!   sensor's ENU datum with its lever arm, as a [`WithheldPosition`]
+//!   ([`SensorContext::withhold`]); the `fix_evaluation` output reports the estimate's error at
+//!   these fixes per outage and outage length. (A source's own `withhold` moves the fixes to
+//!   another channel instead, hiding them from every sensor.)
 
 use estimate_core::{
     BinaryFactor, BuildContext, ConfigError, Factor, Gaussian, Key, Measurement, Sensor,
-    SensorConfig, SensorContext, SensorError, SensorOutput, UnaryFactor, submit_plugin,
+    SensorConfig, SensorContext, SensorError, SensorOutput, UnaryFactor, WithheldPosition,
+    submit_plugin,
 };
 use estimate_manifold::{Erased, LieGroup, SE2, SE3, SO3};
 use nalgebra::{DMatrix, Matrix3, SMatrix, SVector, Vector2, Vector3};
@@ -162,6 +170,10 @@ pub struct GnssConfig {
     /// `lever_arm` (see the [module docs](self)); `state = "se2"` and white noise only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lever_arm_state: Option<String>,
+    /// Intervals `[t0, t1]` (fix stamps, seconds) whose fixes are withheld from the estimator and
+    /// recorded for the `fix_evaluation` output (see the [module docs](self)).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub withhold: Vec<[f64; 2]>,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -221,6 +233,17 @@ impl GnssConfig {
                      state's, in [estimator] augment)",
                 ));
             }
+        }
+        if let Some((i, w)) = self
+            .withhold
+            .iter()
+            .enumerate()
+            .find(|(_, w)| !(w[0].is_finite() && w[1].is_finite() && w[0] < w[1]))
+        {
+            return Err(ctx.invalid(
+                &format!("withhold[{i}]"),
+                format!("an interval [t0, t1] of finite stamps with t0 < t1, got {w:?}"),
+            ));
         }
         if let Some(g) = self.gate {
             if !(g.chi2.is_finite() && g.chi2 > 0.0) {
@@ -511,6 +534,22 @@ impl Sensor for GnssSensor {
             lever.x = l.0.x;
             lever.y = l.0.y;
         }
+        if let Some(&interval) = self
+            .config
+            .withhold
+            .iter()
+            .find(|w| w[0] <= m.stamp && m.stamp <= w[1])
+        {
+            ctx.withhold(WithheldPosition {
+                sensor: self.config.id.clone(),
+                stamp: m.stamp,
+                position: z,
+                lever_arm: lever,
+                horizontal: self.config.state == GnssStateKind::Se2,
+                interval,
+            });
+            return Ok(SensorOutput::new());
+        }
         match self.config.state {
             GnssStateKind::Imu => self.on_imu_state(m.stamp, z, cov, ctx),
             GnssStateKind::Se2 => {
@@ -587,5 +626,6 @@ submit_plugin!(
         use_reported_covariance: true,
         attach_within: 0.0,
         lever_arm_state: None,
+        withhold: Vec::new(),
     }
 );
