@@ -12,8 +12,8 @@
 //!   `mean_bounds`, `fraction_inside`, as the `ekf` and `correlated_fusion` estimators report
 //!   it) with the two-sided 95 % bounds of the mean as numbers: `nis.<factor>.{n, mean, lower,
 //!   upper, fraction_inside}`.
-//! - **Gated fixes**: the estimator's `rejected_list` (`stamp`, `factor`, `d2`) per factor
-//!   name: `gated.<factor>.{count, episodes, largest_t, largest_d2, first.<i>}` — episodes are
+//! - **Gated fixes**: the estimator's `rejected_list` (`stamp`, `factor`, `d2`, and `reason`:
+//!   entries with a reason other than `gated` are left out) per factor name: `gated.<factor>.{count, episodes, largest_t, largest_d2, first.<i>}` — episodes are
 //!   rejections less than 5 s apart counted once, `largest_*` the rejection of the largest
 //!   squared Mahalanobis distance, `first.1 …` the first `list_gated` stamps. Stamps are in
 //!   seconds since the run's first state (`start`, also reported), so that logs with epoch
@@ -284,6 +284,13 @@ fn gated_section(
         ) else {
             continue;
         };
+        // Only the gate's rejections (the EKF also lists factors it could not apply).
+        if r.get("reason")
+            .and_then(Value::as_str)
+            .is_some_and(|reason| reason != "gated")
+        {
+            continue;
+        }
         let d2 = r.get("d2").and_then(Value::as_f64).unwrap_or(f64::NAN);
         match factors.iter_mut().find(|(f, _)| f == factor) {
             Some((_, v)) => v.push((stamp - start, d2)),
@@ -419,10 +426,11 @@ mod tests {
 
     #[test]
     fn gated_fixes_form_episodes_with_the_largest_distance() {
-        let rejected: Vec<Value> = [(110.0, 20.0), (111.0, 90.0), (130.0, 15.0)]
+        let mut rejected: Vec<Value> = [(110.0, 20.0), (111.0, 90.0), (130.0, 15.0)]
             .iter()
             .map(|(t, d2)| json!({ "stamp": t, "factor": "gnss_position", "d2": d2 }))
             .collect();
+        rejected.push(json!({ "stamp": 140.0, "factor": "gnss_position", "reason": "past_state" }));
         let g = gated_section(&rejected, &["heading".to_owned()], 100.0, 2);
         assert_eq!(g["heading"]["count"], 0);
         assert_eq!(g["heading"]["episodes"], 0);
