@@ -133,7 +133,10 @@ use estimate_core::{
 use nalgebra::DMatrix;
 use serde_json::Value;
 
-pub use augment::{AUGMENTED_SYMBOL, AugmentConfig, AugmentedState, augmented_key};
+pub use augment::{
+    AUGMENTED_SYMBOL, AugmentConfig, AugmentProcess, AugmentedState, GaussMarkovConfig,
+    augmented_key,
+};
 pub use config::{EkfConfig, EkfSettings, SettingError, example as example_config};
 pub use layout::{Layout, Slot, select_rows, select_square, symmetrise};
 pub use nis::{Nis, NisStats};

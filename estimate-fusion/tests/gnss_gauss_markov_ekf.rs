@@ -5,8 +5,10 @@
 //! errors, σ 0.4 m, τ 30 s) through the EKF with such a config, without and with the `max_lag`
 //! replay, and checks what the filter does with the chained factors: it cannot use them, and
 //! stops with a typed error that says so and names the backends that can (the
-//! EKF's own answer to coloured DGPS noise is `kind = "white"` with the same σ, as
-//! examples/pipelines/mirats_tur_2007.toml does, or the `correlated_fusion` estimator).
+//! EKF's own answers to coloured DGPS noise are `kind = "white"` with the same σ, as
+//! examples/pipelines/mirats_tur_2007.toml's `ekf` does, and the shaping filter, a Gauss-Markov
+//! augmented state named by the sensor's `bias_state` (tests/gauss_markov_state.rs); or the
+//! `correlated_fusion` estimator).
 #![allow(clippy::unwrap_used)]
 
 use std::path::PathBuf;
@@ -84,7 +86,7 @@ fn the_ekf_refuses_gauss_markov_gnss_chains_with_a_reason() {
     println!("white: {fixes} updates, rejected {}", m["rejected"]);
     assert!(fixes > 100, "the 1 Hz DGPS updates the filter");
     assert_eq!(m["rejected"], 0);
-    let advice = ["correlated_fusion", "fixed_lag", "white"];
+    let advice = ["correlated_fusion", "fixed_lag", "white", "bias_state", "gauss_markov = {"];
     // No max_lag: only the first fix (a unary factor) is applied, every chained one rejected
     // with the reason.
     let gm = run(&pipeline(GAUSS_MARKOV, EKF));

@@ -1,5 +1,6 @@
 //! Factors over augmented states — sensor calibration estimated by the filter: an odometry
-//! factor over `(pose_k, pose_k+1, scale)` and a GNSS factor over `(pose, lever_arm)`.
+//! factor over `(pose_k, pose_k+1, scale)`, GNSS factors over `(pose, lever_arm)` and
+//! `(pose, bias)`.
 //!
 //! The calibration variables are vectors (`Rn<1>` for a scale, `Rn<2>` for a planar lever arm)
 //! under the key [`state_key`]`(name)`, the same key `estimate_fusion`'s `augment` config gives
@@ -15,11 +16,16 @@
 //!   `∂r/∂s = −J_r⁻¹(r) Ad(E⁻¹) w` (derived here; checked against central differences).
 //! - [`LeverArmGnssResidual`]: `r = t + R l − z` over `(X, l)`, `∂r/∂δ = [R | R S l]`
 //!   (`S = [[0, −1], [1, 0]]`, as [`crate::gnss::lever_arm_se2`]), `∂r/∂l = R`.
+//! - [`GnssBiasResidual`]: `r = h(X) + b − z` over `(X, b)` on SE(2), SE(3) or IMU states,
+//!   `b` the coloured part of the GNSS error as a Gauss-Markov augmented state (`[estimator]
+//!   augment = [{ name = "gnss_bias", ..., gauss_markov = { tau = 30.0 } }]`), `∂r/∂δ = ∂h/∂δ`,
+//!   `∂r/∂b = I`.
 //! - [`HeadingOffsetResidual`]: a yaw measured with a constant unknown offset `b`,
 //!   `r = wrap(θ + b − z)` over `(X, b)`.
 //!
 //! The sensor plugins refer to these states by name: `diff_drive_odometry` (and the other
-//! odometry plugins) `scale_state`, `gnss` `lever_arm_state`, `heading` `offset_state`; a name
+//! odometry plugins) `scale_state`, `gnss` `lever_arm_state` and `bias_state`, `heading`
+//! `offset_state`; a name
 //! the estimator does not declare is an [`AugmentedStateError`] ([`StateRef`]).
 //!
 //! # Example
@@ -48,7 +54,9 @@ use estimate_core::{
 use estimate_manifold::{LieGroup, Rn, SE2};
 use nalgebra::{DMatrix, DVector, Matrix2, SMatrix, SVector, Vector2, Vector3};
 
-use crate::gnss::lever_arm_se2;
+use core::marker::PhantomData;
+
+use crate::gnss::{AntennaPose, lever_arm_se2};
 
 /// The key of the augmented state `name`: symbol `a`, index the 64-bit FNV-1a hash of the name's
 /// UTF-8 bytes (truncated to the key's 56 index bits) — the key `estimate_fusion`'s
@@ -331,6 +339,65 @@ impl Residual2<3, 2, 2> for LeverArmGnssResidual {
     }
 }
 
+/// A GNSS fix whose coloured error is an estimated `Rn<M>` state `b` (a Gauss-Markov
+/// augmented state, the shaping filter of the error): `z = h(X) + b + v` with white `v`,
+/// `r = h(X) + b − z` over `(X, b)`, `h` the antenna position of [`AntennaPose`]
+/// ([`antenna_after`](AntennaPose::antenna_after) the fix's offset `dt` from the state's
+/// stamp), `∂r/∂δ = ∂h/∂δ`, `∂r/∂b = I`; wrap it in a
+/// [`BinaryFactor`](estimate_core::BinaryFactor) over `(pose, bias)` (the `gnss` sensor's
+/// `bias_state`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssBiasResidual<X, const D: usize, const M: usize> {
+    /// The measured antenna position in ENU [m].
+    pub z: SVector<f64, M>,
+    /// The antenna's offset in the body frame [m].
+    pub lever: SVector<f64, M>,
+    /// The fix's stamp minus the state's [s] (0 unless the state has a velocity).
+    pub dt: f64,
+    _pose: PhantomData<fn() -> X>,
+}
+
+impl<X, const D: usize, const M: usize> GnssBiasResidual<X, D, M> {
+    /// The residual of fix `z` of an antenna at body offset `lever`, taken `dt` seconds after
+    /// the state's stamp.
+    #[must_use]
+    pub fn new(z: SVector<f64, M>, lever: SVector<f64, M>, dt: f64) -> Self {
+        Self {
+            z,
+            lever,
+            dt,
+            _pose: PhantomData,
+        }
+    }
+}
+
+impl<X, const D: usize, const M: usize> Residual2<D, M, M> for GnssBiasResidual<X, D, M>
+where
+    X: AntennaPose<D, M> + core::fmt::Debug,
+{
+    type A = X;
+    type B = Rn<M>;
+
+    fn name(&self) -> &str {
+        "gnss_bias"
+    }
+
+    fn residual(&self, pose: &X, bias: &Rn<M>) -> SVector<f64, M> {
+        pose.antenna_after(&self.lever, self.dt).0 + bias.0 - self.z
+    }
+
+    fn jacobians(
+        &self,
+        pose: &X,
+        _bias: &Rn<M>,
+    ) -> Option<(SMatrix<f64, M, D>, SMatrix<f64, M, M>)> {
+        Some((
+            pose.antenna_after(&self.lever, self.dt).1,
+            SMatrix::<f64, M, M>::identity(),
+        ))
+    }
+}
+
 /// A heading measured with an unknown constant offset (an IMU whose yaw reference is not ENU
 /// north-east, a compass with an unknown declination), the offset an estimated `Rn<1>` state:
 /// `r = wrap(θ + b − z)`, `∂r/∂δ = [0, 0, 1]`, `∂r/∂b = 1`; wrap it in a
@@ -442,7 +509,41 @@ mod tests {
             .evaluate(&values, false)
             .unwrap_or_else(|e| panic!("{e}"));
         assert!((r.residual[0] - (6.1 - 2.0 * core::f64::consts::PI)).abs() < 1e-12);
-        for f in [&odo as &dyn Factor, &gnss, &heading] {
+        // The coloured GNSS error as a state, on SE(2) and on SE(3) with a lever arm.
+        let (gb2, gb3, x3) = (state_key("gnss_bias"), state_key("gnss_bias_3d"), Key::new('x', 3));
+        values.insert(gb2, Rn::<2>::new(Vector2::new(0.3, -0.45)));
+        values.insert(gb3, Rn::<3>::new(Vector3::new(-0.2, 0.1, 0.6)));
+        values.insert(
+            x3,
+            estimate_manifold::SE3::exp(&nalgebra::Vector6::new(0.4, -1.2, 0.3, 0.2, -0.5, 0.9)),
+        );
+        let bias2 = BinaryFactor::new(
+            GnssBiasResidual::<SE2, 3, 2>::new(Vector2::new(1.0, 2.0), Vector2::new(0.4, -0.3), 0.0),
+            x1,
+            gb2,
+            Box::new(Diagonal::from_sigmas(&[0.1, 0.1]).unwrap_or_else(|e| panic!("{e}"))),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let bias3 = BinaryFactor::new(
+            GnssBiasResidual::<estimate_manifold::SE3, 6, 3>::new(
+                Vector3::new(1.0, 2.0, 0.5),
+                Vector3::new(0.4, -0.3, 0.8),
+                0.0,
+            ),
+            x3,
+            gb3,
+            Box::new(Diagonal::from_sigmas(&[0.1, 0.1, 0.2]).unwrap_or_else(|e| panic!("{e}"))),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        // r = h(X) + b − z.
+        let pose: &SE2 = values.get(x1).unwrap_or_else(|e| panic!("{e}"));
+        let expected =
+            lever_arm_se2(pose, &Vector2::new(0.4, -0.3)).0 + Vector2::new(0.3, -0.45)
+                - Vector2::new(1.0, 2.0);
+        let r = bias2.evaluate(&values, false).unwrap_or_else(|e| panic!("{e}"));
+        assert!((r.residual[0] - expected.x).abs() < 1e-12);
+        assert!((r.residual[1] - expected.y).abs() < 1e-12);
+        for f in [&odo as &dyn Factor, &gnss, &heading, &bias2, &bias3] {
             let analytic = f.evaluate(&values, true).unwrap_or_else(|e| panic!("{e}"));
             for (a, n) in analytic.jacobians.iter().zip(numerical(f, &values)) {
                 assert!((a - &n).amax() < 1e-7, "{}: {a} vs {n}", f.name());

@@ -1,5 +1,5 @@
-//! State augmentation from config: sensor biases, an odometry scale, a GNSS lever arm as
-//! estimated states of the filter.
+//! State augmentation from config: sensor biases, an odometry scale, a GNSS lever arm, a
+//! coloured (Gauss-Markov) sensor error as estimated states of the filter.
 //!
 //! ```toml
 //! [estimator]
@@ -8,6 +8,7 @@
 //!   { name = "odom_scale", dim = 1, prior = [1.0], sigma = [0.05] },
 //!   { name = "gnss_lever_arm", dim = 2, prior = [0.0, 0.0], sigma = [0.5] },
 //!   { name = "imu_yaw_offset", dim = 1, prior = [0.0], sigma = [3.14], random_walk = [0.01] },
+//!   { name = "gnss_bias", dim = 2, prior = [0.0, 0.0], sigma = [0.4], gauss_markov = { tau = 30.0 } },
 //! ]
 //! ```
 //!
@@ -30,6 +31,28 @@
 //! wandering bias is tracked instead of frozen. The final values and
 //! standard deviations are reported by name in the metrics (`augmented`).
 //!
+//! # Gauss-Markov states: the shaping filter of a coloured measurement error
+//!
+//! `gauss_markov = { tau = τ, sigma = [σ…] }` (`sigma` optional: the prior `sigma`) makes the
+//! state a stationary first-order Gauss-Markov process of correlation time `τ` and standard
+//! deviation `σ`, zero-mean: the shaping filter that turns white noise into the exponentially
+//! correlated error of a sensor (autocorrelation `σ² e^{−|Δt|/τ}`), estimated as part of the
+//! state so that the sensor's factor keeps only its white part (state augmentation for
+//! coloured measurement noise: Maybeck 1979, *Stochastic Models, Estimation and Control* vol. 1,
+//! Sec. 4.11, shaping filters; Gelb 1974, *Applied Optimal Estimation*; Brown & Hwang 2012,
+//! *Introduction to Random Signals and Applied Kalman Filtering*, the first-order Gauss-Markov
+//! process and its discrete model). Its exact discretisation over the `Δt` to each new state
+//! is `b_k = φ b_{k−1} + w_k`, `φ = e^{−Δt/τ}`, `w_k ~ N(0, σ²(1 − φ²))` (Brown & Hwang's
+//! `φ_k = e^{−βΔt}`, `Q_k = σ²(1 − e^{−2βΔt})`, `β = 1/τ`), so the filter applies
+//! `b̂ ← φ b̂`, `P_bb ← φ² P_bb + σ²(1 − φ²)`, `P_xb ← φ P_xb` for every other variable `x`,
+//! and the RTS transition's row of `b` is scaled by `φ`. The steps compose exactly (`φ₁φ₂` is
+//! the `φ` of `Δt₁ + Δt₂`), so the rate of the filter's states does not matter; from a prior
+//! variance `σ₀²` and no measurement, after a total time `T` the variance is
+//! `σ²(1 − e^{−2T/τ}) + e^{−2T/τ} σ₀²`. With `estimate_sensors`' `gnss` sensor option
+//! `bias_state = "gnss_bias"` the fix is `z = h(X) + b + v` with white `v`: the remedy for
+//! Gauss-Markov GNSS errors in a filter, which cannot use the `gauss_markov` noise kind's
+//! factors chaining consecutive fixes (the previous fix's state is marginalised).
+//!
 //! A declared state that no factor or initial guess ever mentions (no sensor uses it: a typo in
 //! a sensor's state name, a sensor left out of the pipeline) would otherwise pass unnoticed,
 //! its prior reported nowhere. [`Ekf::unused_augmented`] lists such states; `finish` warns on
@@ -44,6 +67,7 @@ use nalgebra::{DMatrix, DVector, SVector};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value, json};
 
+use super::predict::Capture;
 use super::{Ekf, SettingError};
 
 /// The symbol of augmented-state keys.
@@ -89,6 +113,39 @@ pub struct AugmentConfig {
     /// second). Absent: a constant state.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub random_walk: Option<Vec<f64>>,
+    /// A stationary first-order Gauss-Markov process instead of a constant (the shaping filter
+    /// of a coloured sensor error; see the [module docs](self)). Not with `random_walk`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gauss_markov: Option<GaussMarkovConfig>,
+}
+
+/// `gauss_markov = { tau, sigma }`: the process `b_k = φ b_{k−1} + w_k`, `φ = e^{−Δt/τ}`,
+/// `w_k ~ N(0, σ² (1 − φ²))`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GaussMarkovConfig {
+    /// The correlation time τ [s] (finite, positive).
+    pub tau: f64,
+    /// The stationary standard deviations σ (`dim` values, or one for every component);
+    /// absent: the state's prior `sigma` (the state starts in the stationary distribution).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<Vec<f64>>,
+}
+
+/// How an augmented state evolves between consecutive states of the filter.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AugmentProcess {
+    /// Constant: no process noise.
+    Constant,
+    /// A random walk: the variance rate per component (`σ²` per second).
+    RandomWalk(Vec<f64>),
+    /// A stationary first-order Gauss-Markov process.
+    GaussMarkov {
+        /// The correlation time τ [s].
+        tau: f64,
+        /// The stationary variance `σ²` per component.
+        variance: Vec<f64>,
+    },
 }
 
 /// A validated augmented state.
@@ -102,9 +159,8 @@ pub struct AugmentedState {
     pub prior: Vec<f64>,
     /// The prior standard deviations (one per component).
     pub sigma: Vec<f64>,
-    /// The random walk's variance rate per component (`σ²` per second); empty for a constant
-    /// state.
-    pub random_walk: Vec<f64>,
+    /// Its process model between states.
+    pub process: AugmentProcess,
 }
 
 /// Validates the `augment` list: names unique and non-empty, `dim` in 1..=9, `prior` of `dim`
@@ -152,25 +208,57 @@ pub fn validate(list: &[AugmentConfig]) -> Result<Vec<AugmentedState>, SettingEr
                 ),
             ));
         }
-        let random_walk = match &a.random_walk {
-            None => Vec::new(),
-            Some(w) => {
-                let w = match w.len() {
-                    1 => vec![w[0]; a.dim],
-                    l if l == a.dim => w.clone(),
-                    _ => Vec::new(),
-                };
-                if w.is_empty() || !w.iter().all(|s| s.is_finite() && *s >= 0.0) {
+        // `given` broadcast to `dim` values, each finite and `ok`.
+        let per_component = |field: &str, what: &str, given: &[f64], ok: fn(f64) -> bool| {
+            let v = match given.len() {
+                1 => vec![given[0]; a.dim],
+                l if l == a.dim => given.to_vec(),
+                _ => Vec::new(),
+            };
+            if v.is_empty() || !v.iter().all(|s| s.is_finite() && ok(*s)) {
+                return Err(err(field, format!("{} (or 1) {what}, not {given:?}", a.dim)));
+            }
+            Ok(v)
+        };
+        let process = match (&a.random_walk, &a.gauss_markov) {
+            (Some(_), Some(_)) => {
+                return Err(err(
+                    "gauss_markov",
+                    "either `random_walk` or `gauss_markov`, not both (one process model per \
+                     state)"
+                        .into(),
+                ));
+            }
+            (None, None) => AugmentProcess::Constant,
+            (Some(w), None) => {
+                let w = per_component(
+                    "random_walk",
+                    "non-negative finite standard deviations per √s",
+                    w,
+                    |s| s >= 0.0,
+                )?;
+                AugmentProcess::RandomWalk(w.iter().map(|s| s * s).collect())
+            }
+            (None, Some(gm)) => {
+                if !(gm.tau.is_finite() && gm.tau > 0.0) {
                     return Err(err(
-                        "random_walk",
-                        format!(
-                            "{} (or 1) non-negative finite standard deviations per √s, not {:?}",
-                            a.dim,
-                            a.random_walk.as_deref().unwrap_or_default()
-                        ),
+                        "gauss_markov.tau",
+                        format!("a finite positive correlation time [s], not {}", gm.tau),
                     ));
                 }
-                w.iter().map(|s| s * s).collect()
+                let stationary = match &gm.sigma {
+                    Some(s) => per_component(
+                        "gauss_markov.sigma",
+                        "positive finite stationary standard deviations",
+                        s,
+                        |s| s > 0.0,
+                    )?,
+                    None => sigma.clone(),
+                };
+                AugmentProcess::GaussMarkov {
+                    tau: gm.tau,
+                    variance: stationary.iter().map(|s| s * s).collect(),
+                }
             }
         };
         out.push(AugmentedState {
@@ -178,7 +266,7 @@ pub fn validate(list: &[AugmentConfig]) -> Result<Vec<AugmentedState>, SettingEr
             key,
             prior: a.prior.clone(),
             sigma,
-            random_walk,
+            process,
         });
     }
     Ok(out)
@@ -277,15 +365,23 @@ impl Ekf {
         Ok(())
     }
 
-    /// The random walk of the augmented states over the `dt` seconds to a new state: adds
-    /// `σ² dt` to the variance of each component of every declared state with a `random_walk`
-    /// that is in the filter and was introduced before `stamp`.
-    pub(super) fn diffuse_augmented(&mut self, stamp: f64, dt: f64) {
+    /// The process model of the augmented states over the `dt` seconds to a new state, for
+    /// every declared state that is in the filter and was introduced before `stamp`: a random
+    /// walk adds `σ² dt` to each component's variance; a Gauss-Markov state is scaled by
+    /// `φ = e^{−dt/τ}` — its mean, its row and column of the covariance (so its variance by
+    /// `φ²`, its cross-covariances by `φ`), and its row of the RTS capture's transition map —
+    /// and its variance grows by `σ² (1 − φ²)` (see the [module docs](self)).
+    pub(super) fn propagate_augmented(
+        &mut self,
+        stamp: f64,
+        dt: f64,
+        mut capture: Option<&mut Capture>,
+    ) {
         if dt.is_nan() || dt <= 0.0 {
             return;
         }
         for a in &self.settings.augment {
-            if a.random_walk.is_empty()
+            if a.process == AugmentProcess::Constant
                 || self.known.get(&a.key).is_none_or(|&since| since >= stamp)
             {
                 continue;
@@ -293,8 +389,39 @@ impl Ekf {
             let Some(slot) = self.layout.find(a.key) else {
                 continue;
             };
-            for (i, q) in a.random_walk.iter().enumerate().take(slot.dim) {
-                self.cov[(slot.offset + i, slot.offset + i)] += q * dt;
+            match &a.process {
+                AugmentProcess::Constant => {}
+                AugmentProcess::RandomWalk(rate) => {
+                    for (i, q) in rate.iter().enumerate().take(slot.dim) {
+                        self.cov[(slot.offset + i, slot.offset + i)] += q * dt;
+                    }
+                }
+                AugmentProcess::GaussMarkov { tau, variance } => {
+                    let phi = (-dt / tau).exp();
+                    let rows = slot.offset..slot.offset + slot.dim;
+                    for r in rows.clone() {
+                        self.cov.row_mut(r).scale_mut(phi);
+                        self.cov.column_mut(r).scale_mut(phi);
+                    }
+                    for (i, s2) in variance.iter().enumerate().take(slot.dim) {
+                        self.cov[(slot.offset + i, slot.offset + i)] += s2 * (1.0 - phi * phi);
+                    }
+                    if let Some(c) = capture.as_deref_mut() {
+                        for r in rows {
+                            c.map.row_mut(r).scale_mut(phi);
+                        }
+                    }
+                    let scaled = self.current.get_dyn(a.key).ok().and_then(|v| {
+                        let mut x = vec![0.0; v.dim()];
+                        let origin = vector_value(&x)?;
+                        v.minus_into(origin.as_ref(), &mut x).ok()?;
+                        x.iter_mut().for_each(|x| *x *= phi);
+                        vector_value(&x)
+                    });
+                    if let Some(v) = scaled {
+                        self.current.insert_dyn(a.key, v);
+                    }
+                }
             }
         }
     }
@@ -313,6 +440,7 @@ impl Ekf {
     ///         prior: vec![1.0],
     ///         sigma: vec![0.05],
     ///         random_walk: None,
+    ///         gauss_markov: None,
     ///     }],
     ///     ..EkfConfig::default()
     /// };

@@ -27,8 +27,12 @@ use crate::sigma_points::{SigmaPointConfig, SigmaPoints};
 /// # Robust update per factor name (Student-t variational reweighting, see `robust_update`):
 /// robust_update = { gnss_position = { student_t = { dof = 4.0 } } }
 /// # Augmented states (see `augment`): estimated vector states with their prior, referred to
-/// # by name from the sensors; `random_walk` (σ per √s) makes one drift instead of constant.
-/// augment = [{ name = "odom_scale", dim = 1, prior = [1.0], sigma = [0.05], random_walk = [0.001] }]
+/// # by name from the sensors; `random_walk` (σ per √s) makes one drift instead of constant,
+/// # `gauss_markov` (correlation time τ [s]) a stationary coloured error.
+/// augment = [
+///   { name = "odom_scale", dim = 1, prior = [1.0], sigma = [0.05], random_walk = [0.001] },
+///   { name = "gnss_bias", dim = 2, prior = [0.0, 0.0], sigma = [0.4], gauss_markov = { tau = 30.0 } },
+/// ]
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -240,12 +240,12 @@ impl Ekf {
                  `initial_sigma` (a prior)"
             )));
         }
-        // The augmented states' random walk over the interval to the new state (before the
-        // RTS record takes the predicted covariance).
+        // The augmented states' process model over the interval to the new state (before the
+        // RTS record takes the predicted covariance and the transition).
         if new_state.is_some()
             && let Some(before) = previous_stamp
         {
-            self.diffuse_augmented(stamp, stamp - before);
+            self.propagate_augmented(stamp, stamp - before, capture.as_mut());
         }
         if let Some(c) = capture.take()
             && let Some(n) = new_state

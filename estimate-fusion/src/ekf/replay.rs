@@ -154,7 +154,11 @@ impl Ekf {
                  which is newer: a filter keeps only its newest state, so chained measurements \
                  (e.g. gnss `noise.kind = \"gauss_markov\"`) need a smoother (estimator \
                  `fixed_lag` or `graph`) or, for coloured GNSS noise, the `correlated_fusion` \
-                 estimator; with the EKF use `noise.kind = \"white\"`",
+                 estimator; with the EKF use `noise.kind = \"white\"`, and for coloured \
+                 errors add `bias_state = \"gnss_bias\"` to the gnss sensor with the \
+                 Gauss-Markov state `augment = [{{ name = \"gnss_bias\", dim = 2, prior = \
+                 [0.0, 0.0], sigma = [σ], gauss_markov = {{ tau = τ }} }}]` in [estimator] (the \
+                 shaping-filter augmentation)",
                 f.name()
             )
         };

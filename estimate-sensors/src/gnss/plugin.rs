@@ -37,7 +37,8 @@
 //!   further than that from the newest state is dropped; fixes before the first IMU state are
 //!   dropped too (both counted by [`GnssSensor::unattached`], reported once on stderr).
 //!   Gauss-Markov factors link the states of consecutive fixes, which a filter has usually
-//!   marginalised: use `white` noise with the EKF, either with the graph.
+//!   marginalised: with the EKF use `white` noise, with a `bias_state` for coloured errors;
+//!   either with the graph.
 //! - `lever_arm_state = "gnss_lever_arm"` (planar states, white noise): the lever arm is not
 //!   configured but estimated, the `Rⁿ` state (dim 2) of that name which the estimator declares
 //!   (`[estimator] augment = [{ name = "gnss_lever_arm", dim = 2, prior = [0.0, 0.0],
@@ -45,6 +46,23 @@
 //!   [`LeverArmGnssResidual`] over `(X, l)` (name `gnss_lever_arm`), and the gate and the
 //!   initial guess use the current estimate `l̂`. A name the estimator does not declare stops the
 //!   run at the first fix with [`AugmentedStateError`](crate::augmented::AugmentedStateError).
+//! - `bias_state = "gnss_bias"` (white noise; any `state`): Gauss-Markov errors in a filter.
+//!   The coloured part `b` of the error is the estimator's augmented state of that name, a
+//!   first-order Gauss-Markov process (`[estimator] augment = [{ name = "gnss_bias", dim = 2,
+//!   prior = [0.0, 0.0], sigma = [0.4], gauss_markov = { tau = 30.0 } }]`, dim 2 for
+//!   `state = "se2"`, 3 for `"se3"` and `"imu"`; the shaping-filter augmentation, see
+//!   `estimate_fusion`'s `augment`): each fix is a binary factor
+//!   [`GnssBiasResidual`](crate::augmented::GnssBiasResidual) over `(X, b)`, `r = h(X) + b − z`
+//!   (name `gnss_bias`), and `noise` (or the fix's reported covariance) is only the white
+//!   receiver part, which must be positive. The gate and the initial guess use the current
+//!   estimate `b̂` (the gate's `C` is then only the white part: gate in the estimator, whose
+//!   innovation covariance includes the state's and the bias's). This is what a filter can use where the `gauss_markov` kind's factors,
+//!   which link the previous fix's (marginalised) state, fail. `bias_state` with
+//!   `noise.kind = "gauss_markov"` is a config error (field `bias_state`): the coloured error
+//!   would be modelled twice, by the state and by the chained factors; so is `bias_state` with
+//!   `lever_arm_state`. A name the estimator does not declare, or declares with another dim,
+//!   stops the run at the first fix with
+//!   [`AugmentedStateError`](crate::augmented::AugmentedStateError).
 
 use estimate_core::{
     BinaryFactor, BuildContext, ConfigError, Factor, Gaussian, Key, Measurement, Sensor,
@@ -56,7 +74,7 @@ use serde::{Deserialize, Serialize};
 
 use super::factor::{AntennaPose, GnssGaussMarkovResidual, GnssPositionResidual};
 use super::{Datum, DatumSource, GaussMarkov, GnssFix, PositionEnu};
-use crate::augmented::{LeverArmGnssResidual, StateRef};
+use crate::augmented::{GnssBiasResidual, LeverArmGnssResidual, StateRef};
 use crate::geodesy::Geodetic;
 use crate::imu::NavState;
 
@@ -162,6 +180,11 @@ pub struct GnssConfig {
     /// `lever_arm` (see the [module docs](self)); `state = "se2"` and white noise only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lever_arm_state: Option<String>,
+    /// The name of an estimated coloured-error state (`[estimator] augment`, a Gauss-Markov
+    /// state of dim 2 for `state = "se2"`, 3 otherwise): the fix is `z = h(X) + b + v`, `noise`
+    /// its white part (see the [module docs](self)); `noise.kind = "white"` only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bias_state: Option<String>,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -222,6 +245,30 @@ impl GnssConfig {
                 ));
             }
         }
+        if let Some(name) = &self.bias_state {
+            if name.is_empty() {
+                return Err(ctx.invalid(
+                    "bias_state",
+                    "the name of a state declared in [estimator] augment",
+                ));
+            }
+            if n.kind != GnssNoiseKind::White {
+                return Err(ctx.invalid(
+                    "bias_state",
+                    "noise.kind = \"white\" (with bias_state the coloured part of the error is \
+                     the estimated state, its sigma and tau those of its `gauss_markov` in \
+                     [estimator] augment, and `noise` is the white receiver part; \
+                     kind = \"gauss_markov\" would model the coloured error twice)",
+                ));
+            }
+            if self.lever_arm_state.is_some() {
+                return Err(ctx.invalid(
+                    "bias_state",
+                    "no lever_arm_state with bias_state (one estimated state per fix: configure \
+                     `lever_arm` with the bias)",
+                ));
+            }
+        }
         if let Some(g) = self.gate {
             if !(g.chi2.is_finite() && g.chi2 > 0.0) {
                 return Err(ctx.invalid(
@@ -268,6 +315,8 @@ pub struct GnssSensor {
     unattached: usize,
     /// The estimated lever arm (`lever_arm_state`), if any.
     lever_state: Option<StateRef>,
+    /// The estimated coloured error (`bias_state`), if any.
+    bias_state: Option<StateRef>,
 }
 
 impl GnssSensor {
@@ -278,6 +327,11 @@ impl GnssSensor {
             .lever_arm_state
             .as_deref()
             .map(|name| StateRef::new(&config.id, "lever_arm_state", name, 2));
+        let bias_dim = if config.state == GnssStateKind::Se2 { 2 } else { 3 };
+        let bias_state = config
+            .bias_state
+            .as_deref()
+            .map(|name| StateRef::new(&config.id, "bias_state", name, bias_dim));
         Self {
             config,
             channel,
@@ -286,6 +340,7 @@ impl GnssSensor {
             rejected: 0,
             unattached: 0,
             lever_state,
+            bias_state,
         }
     }
 
@@ -422,9 +477,21 @@ impl GnssSensor {
         let failed = |e: &dyn std::fmt::Display| {
             SensorError::Failed(format!("sensor `{}`: {e}", self.config.id))
         };
+        // The estimated coloured error: its key and current estimate `b̂`.
+        let bias = match &self.bias_state {
+            Some(state) => Some((
+                state.key,
+                state
+                    .current::<M>(ctx.current())
+                    .map_err(|e| SensorError::Failed(e.to_string()))?
+                    .0,
+            )),
+            None => None,
+        };
+        let b_hat = bias.map_or_else(SVector::<f64, M>::zeros, |(_, b)| b);
         // Gate on the current estimate, when there is one.
         if let (Some(g), Ok(x)) = (self.config.gate, ctx.current().get::<X, D>(key)) {
-            let r = x.antenna_after(&lever, dt).0 - z;
+            let r = x.antenna_after(&lever, dt).0 + b_hat - z;
             let d2 = cov.try_inverse().map(|ci| (r.transpose() * ci * r)[(0, 0)]);
             if d2.is_some_and(|d2| d2 > g.chi2) {
                 self.rejected += 1;
@@ -433,9 +500,18 @@ impl GnssSensor {
         }
         let mut out = SensorOutput::new();
         let previous = self.last.filter(|l| l.key != key);
-        let factor: Box<dyn Factor> = match (self.config.noise.kind, previous, lever_key) {
+        let factor: Box<dyn Factor> = match (self.config.noise.kind, previous, lever_key, bias) {
+            // An estimated coloured error: validated to white noise and no lever-arm state.
+            (_, _, _, Some((b, _))) => {
+                let c = DMatrix::from_column_slice(M, M, cov.as_slice());
+                let noise = Gaussian::from_covariance(&c).map_err(|e| failed(&e))?;
+                let residual = GnssBiasResidual::<X, D, M>::new(z, lever, dt);
+                Box::new(
+                    BinaryFactor::new(residual, key, b, Box::new(noise)).map_err(|e| failed(&e))?,
+                )
+            }
             // An estimated lever arm: validated to planar states and white noise.
-            (_, _, Some(l)) => {
+            (_, _, Some(l), None) => {
                 let c = DMatrix::from_column_slice(M, M, cov.as_slice());
                 let noise = Gaussian::from_covariance(&c).map_err(|e| failed(&e))?;
                 let residual = LeverArmGnssResidual {
@@ -445,7 +521,7 @@ impl GnssSensor {
                     BinaryFactor::new(residual, key, l, Box::new(noise)).map_err(|e| failed(&e))?,
                 )
             }
-            (GnssNoiseKind::GaussMarkov, Some(prev), None) => {
+            (GnssNoiseKind::GaussMarkov, Some(prev), None, None) => {
                 let gm = GaussMarkov::new(1.0, self.config.noise.tau.unwrap_or(0.0));
                 let rho = gm.rho(stamp - prev.stamp);
                 let scale = 1.0 - rho * rho;
@@ -471,7 +547,7 @@ impl GnssSensor {
         };
         out.factors.push(factor);
         if !ctx.current().contains(key) {
-            out = out.with_initial(key, Box::new(Erased(guess(&z, &lever))));
+            out = out.with_initial(key, Box::new(Erased(guess(&(z - b_hat), &lever))));
         }
         self.last = Some(LastFix {
             key,
@@ -587,5 +663,6 @@ submit_plugin!(
         use_reported_covariance: true,
         attach_within: 0.0,
         lever_arm_state: None,
+        bias_state: None,
     }
 );
