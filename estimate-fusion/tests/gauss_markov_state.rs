@@ -17,14 +17,14 @@ use std::path::PathBuf;
 
 use estimate_core::metrics::nees::nees_bounds;
 use estimate_core::{
-    BinaryFactor, BuildContext, ConfigFormat, Diagonal, Estimator, Key, RunOutcome, Runner,
-    SensorOutput, parse_config,
+    BinaryFactor, BuildContext, ConfigFormat, Diagonal, Estimator, Key, PriorResidual, RunOutcome,
+    Runner, SensorOutput, Timeline, UnaryFactor, parse_config,
 };
 use estimate_fusion::ekf::augmented_key;
 use estimate_fusion::{Ekf, EkfConfig};
 use estimate_manifold::{Erased, LieGroup, Manifold, Rn, SE2};
 use estimate_sensors::augmented::HeadingOffsetResidual;
-use nalgebra::Vector2;
+use nalgebra::{Vector1, Vector2};
 
 /// Mean, variance and pose cross-covariance of a Gauss-Markov state after uneven predictions
 /// with no measurement on it: the closed forms of the stationary first-order process from the
@@ -76,7 +76,10 @@ fn the_gauss_markov_state_follows_the_exact_discretisation() {
         let cross0 = ekf.covariance()[(slot(&ekf, x0) + 2, slot(&ekf, h))];
         assert!(h0.0[0].abs() > 0.1, "the heading moved the offset: {h0:?}");
         assert!(cross0.abs() > 1e-4, "the update correlated h with the pose");
-        assert!(var_h0 < 0.05 * sigma0 * sigma0, "the update informed h: {var_h0}");
+        assert!(
+            var_h0 < 0.05 * sigma0 * sigma0,
+            "the update informed h: {var_h0}"
+        );
         // Random-walk poses (no motion factor) at uneven stamps.
         let mut previous = x0;
         for (k, t) in [(1u64, 0.5), (2, 0.6), (3, 2.1), (4, 5.0)] {
@@ -101,7 +104,10 @@ fn the_gauss_markov_state_follows_the_exact_discretisation() {
             assert!(pb[(0, 1)].abs() < 1e-15, "{pb}");
             let var_h = ekf.marginal(h).unwrap()[(0, 0)];
             let expected_h = sigma0 * sigma0 * (1.0 - phi * phi) + phi * phi * var_h0;
-            assert!((var_h - expected_h).abs() < 1e-12, "{var_h} vs {expected_h}");
+            assert!(
+                (var_h - expected_h).abs() < 1e-12,
+                "{var_h} vs {expected_h}"
+            );
             let mh: Rn<1> = *ekf.current().get(h).unwrap();
             assert!((mh.0[0] - phi * h0.0[0]).abs() < 1e-12);
             // The new pose is a copy of the previous one (random walk), so its covariance
@@ -115,6 +121,85 @@ fn the_gauss_markov_state_follows_the_exact_discretisation() {
             assert!(!ekf.layout().contains(previous), "the old pose left");
             previous = x;
         }
+    }
+}
+
+/// The RTS smoother's transition of a Gauss-Markov state is `φ`: a measurement of the state
+/// at `T` moves the smoothed first pose, correlated with the state at 0, by
+/// `φ_T C (y − ŷ) / (P_hh(T) + R)` (`C = Cov(θ₀, h₀)`, the exact Gaussian conditioning), not by
+/// the amount a constant state (transition 1) would give.
+#[test]
+fn the_smoother_conditions_through_the_decayed_state() {
+    let tau: f64 = 2.0;
+    let config: EkfConfig = parse_config(
+        &format!(
+            "initial_sigma = [0.1]\nprocess_noise = [0.01]\ngate = {{ enabled = false }}\n\
+             smoother = true\n\
+             augment = [{{ name = \"h\", dim = 1, prior = [0.0], sigma = [1.0], gauss_markov = {{ tau = {tau} }} }}]"
+        ),
+        ConfigFormat::Toml,
+        "t.toml",
+    )
+    .unwrap();
+    let h = augmented_key("h");
+    for unscented in [false, true] {
+        let mut ekf = if unscented {
+            Ekf::unscented(&config).unwrap()
+        } else {
+            Ekf::new(&config).unwrap()
+        };
+        let mut timeline = Timeline::new();
+        let x0 = timeline.state_at(0.0).unwrap();
+        let heading = BinaryFactor::new(
+            HeadingOffsetResidual { z: 0.4 },
+            x0,
+            h,
+            Box::new(Diagonal::from_sigmas(&[0.05]).unwrap()),
+        )
+        .unwrap();
+        ekf.add(
+            0.0,
+            SensorOutput::new()
+                .with_factor(heading)
+                .with_initial(x0, Box::new(Erased(SE2::identity())))
+                .with_initial(h, Box::new(Erased(Rn::<1>::default()))),
+        )
+        .unwrap();
+        let theta0: f64 = ekf.current().get::<SE2, 3>(x0).unwrap().theta();
+        let slot = |ekf: &Ekf, k: Key| ekf.layout().find(k).unwrap().offset;
+        let c = ekf.covariance()[(slot(&ekf, x0) + 2, slot(&ekf, h))];
+        for t in [1.0, 2.0, 3.0] {
+            let x = timeline.state_at(t).unwrap();
+            ekf.add(
+                t,
+                SensorOutput::new().with_initial(x, Box::new(Erased(SE2::identity()))),
+            )
+            .unwrap();
+        }
+        let phi: f64 = (-3.0 / tau).exp();
+        let predicted: f64 = ekf.current().get::<Rn<1>, 1>(h).unwrap().0[0];
+        let p_hh = ekf.marginal(h).unwrap()[(0, 0)];
+        let (y, r) = (-0.5, 0.1f64);
+        let fix = UnaryFactor::new(
+            PriorResidual::new(Rn::<1>::new(Vector1::new(y))),
+            h,
+            Box::new(Diagonal::from_sigmas(&[r]).unwrap()),
+        )
+        .unwrap();
+        ekf.add(3.0, SensorOutput::new().with_factor(fix)).unwrap();
+        let estimate = ekf.finish(&timeline).unwrap();
+        let smoothed = estimate.values.get::<SE2, 3>(x0).unwrap().theta();
+        let expected = theta0 + phi * c * (y - predicted) / (p_hh + r * r);
+        let constant = theta0 + c * (y - predicted) / (p_hh + r * r);
+        println!(
+            "unscented {unscented}: smoothed θ0 {smoothed:.6}, expected {expected:.6} (a \
+             constant state's transition would give {constant:.6})"
+        );
+        assert!(
+            (smoothed - expected).abs() < 1e-9,
+            "unscented {unscented}: {smoothed} vs {expected}"
+        );
+        assert!((constant - expected).abs() > 1e-3);
     }
 }
 
@@ -268,7 +353,10 @@ fn the_ukf_runs_the_shaping_filter_like_the_ekf() {
         let b: &SE2 = ukf.result.estimate.values.get(key).unwrap();
         let sigma = ekf.result.estimate.covariances[&key][(0, 0)].sqrt();
         let d = (a.translation() - b.translation()).norm();
-        assert!(d < 0.1 * sigma, "t = {t}: EKF and UKF {d} m apart (σ {sigma})");
+        assert!(
+            d < 0.1 * sigma,
+            "t = {t}: EKF and UKF {d} m apart (σ {sigma})"
+        );
     }
     let bias = |o: &RunOutcome| {
         o.result.estimate.metrics["augmented"]["gnss_bias"]["sigma"][0]
@@ -296,7 +384,9 @@ fn bad_gauss_markov_configs_are_named() {
         "augment[0].gauss_markov"
     );
     assert_eq!(
-        field("{ name = \"b\", dim = 1, prior = [0.0], sigma = [1.0], gauss_markov = { tau = 0.0 } }"),
+        field(
+            "{ name = \"b\", dim = 1, prior = [0.0], sigma = [1.0], gauss_markov = { tau = 0.0 } }"
+        ),
         "augment[0].gauss_markov.tau"
     );
     assert_eq!(
@@ -319,12 +409,16 @@ fn bad_gauss_markov_configs_are_named() {
 fn bad_bias_state_configs_are_named() {
     let declared = SHAPED.1;
     // With Gauss-Markov noise the coloured error would be modelled twice.
-    let gm = "noise = { kind = \"gauss_markov\", sigma = 0.4, tau = 30.0 }\nbias_state = \"gnss_bias\"";
+    let gm =
+        "noise = { kind = \"gauss_markov\", sigma = 0.4, tau = 30.0 }\nbias_state = \"gnss_bias\"";
     let err = run(&pipeline(gm, declared), 0).unwrap_err();
     assert!(err.contains("bias_state") && err.contains("white"), "{err}");
     let both = "noise = { kind = \"white\", sigma = 0.02 }\nbias_state = \"gnss_bias\"\nlever_arm_state = \"l\"";
     let err = run(&pipeline(both, declared), 0).unwrap_err();
-    assert!(err.contains("bias_state") && err.contains("lever_arm_state"), "{err}");
+    assert!(
+        err.contains("bias_state") && err.contains("lever_arm_state"),
+        "{err}"
+    );
     // A state nobody declares, and one of the wrong dimension: at the first fix.
     let err = run(&pipeline(SHAPED.0, "type = \"ekf\""), 0).unwrap_err();
     assert!(

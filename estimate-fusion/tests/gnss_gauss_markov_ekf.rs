@@ -86,7 +86,13 @@ fn the_ekf_refuses_gauss_markov_gnss_chains_with_a_reason() {
     println!("white: {fixes} updates, rejected {}", m["rejected"]);
     assert!(fixes > 100, "the 1 Hz DGPS updates the filter");
     assert_eq!(m["rejected"], 0);
-    let advice = ["correlated_fusion", "fixed_lag", "white", "bias_state", "gauss_markov = {"];
+    let advice = [
+        "correlated_fusion",
+        "fixed_lag",
+        "white",
+        "bias_state",
+        "gauss_markov = {",
+    ];
     // No max_lag: only the first fix (a unary factor) is applied, every chained one rejected
     // with the reason.
     let gm = run(&pipeline(GAUSS_MARKOV, EKF));

@@ -510,7 +510,11 @@ mod tests {
             .unwrap_or_else(|e| panic!("{e}"));
         assert!((r.residual[0] - (6.1 - 2.0 * core::f64::consts::PI)).abs() < 1e-12);
         // The coloured GNSS error as a state, on SE(2) and on SE(3) with a lever arm.
-        let (gb2, gb3, x3) = (state_key("gnss_bias"), state_key("gnss_bias_3d"), Key::new('x', 3));
+        let (gb2, gb3, x3) = (
+            state_key("gnss_bias"),
+            state_key("gnss_bias_3d"),
+            Key::new('x', 3),
+        );
         values.insert(gb2, Rn::<2>::new(Vector2::new(0.3, -0.45)));
         values.insert(gb3, Rn::<3>::new(Vector3::new(-0.2, 0.1, 0.6)));
         values.insert(
@@ -518,7 +522,11 @@ mod tests {
             estimate_manifold::SE3::exp(&nalgebra::Vector6::new(0.4, -1.2, 0.3, 0.2, -0.5, 0.9)),
         );
         let bias2 = BinaryFactor::new(
-            GnssBiasResidual::<SE2, 3, 2>::new(Vector2::new(1.0, 2.0), Vector2::new(0.4, -0.3), 0.0),
+            GnssBiasResidual::<SE2, 3, 2>::new(
+                Vector2::new(1.0, 2.0),
+                Vector2::new(0.4, -0.3),
+                0.0,
+            ),
             x1,
             gb2,
             Box::new(Diagonal::from_sigmas(&[0.1, 0.1]).unwrap_or_else(|e| panic!("{e}"))),
@@ -537,10 +545,11 @@ mod tests {
         .unwrap_or_else(|e| panic!("{e}"));
         // r = h(X) + b − z.
         let pose: &SE2 = values.get(x1).unwrap_or_else(|e| panic!("{e}"));
-        let expected =
-            lever_arm_se2(pose, &Vector2::new(0.4, -0.3)).0 + Vector2::new(0.3, -0.45)
-                - Vector2::new(1.0, 2.0);
-        let r = bias2.evaluate(&values, false).unwrap_or_else(|e| panic!("{e}"));
+        let expected = lever_arm_se2(pose, &Vector2::new(0.4, -0.3)).0 + Vector2::new(0.3, -0.45)
+            - Vector2::new(1.0, 2.0);
+        let r = bias2
+            .evaluate(&values, false)
+            .unwrap_or_else(|e| panic!("{e}"));
         assert!((r.residual[0] - expected.x).abs() < 1e-12);
         assert!((r.residual[1] - expected.y).abs() < 1e-12);
         for f in [&odo as &dyn Factor, &gnss, &heading, &bias2, &bias3] {

@@ -216,7 +216,10 @@ pub fn validate(list: &[AugmentConfig]) -> Result<Vec<AugmentedState>, SettingEr
                 _ => Vec::new(),
             };
             if v.is_empty() || !v.iter().all(|s| s.is_finite() && ok(*s)) {
-                return Err(err(field, format!("{} (or 1) {what}, not {given:?}", a.dim)));
+                return Err(err(
+                    field,
+                    format!("{} (or 1) {what}, not {given:?}", a.dim),
+                ));
             }
             Ok(v)
         };

@@ -56,8 +56,9 @@
 //!   (name `gnss_bias`), and `noise` (or the fix's reported covariance) is only the white
 //!   receiver part, which must be positive. The gate and the initial guess use the current
 //!   estimate `b̂` (the gate's `C` is then only the white part: gate in the estimator, whose
-//!   innovation covariance includes the state's and the bias's). This is what a filter can use where the `gauss_markov` kind's factors,
-//!   which link the previous fix's (marginalised) state, fail. `bias_state` with
+//!   innovation covariance includes the state's and the bias's). This is what a filter can
+//!   use where the `gauss_markov` kind's factors, which link the previous fix's (marginalised)
+//!   state, fail. `bias_state` with
 //!   `noise.kind = "gauss_markov"` is a config error (field `bias_state`): the coloured error
 //!   would be modelled twice, by the state and by the chained factors; so is `bias_state` with
 //!   `lever_arm_state`. A name the estimator does not declare, or declares with another dim,
@@ -327,7 +328,11 @@ impl GnssSensor {
             .lever_arm_state
             .as_deref()
             .map(|name| StateRef::new(&config.id, "lever_arm_state", name, 2));
-        let bias_dim = if config.state == GnssStateKind::Se2 { 2 } else { 3 };
+        let bias_dim = if config.state == GnssStateKind::Se2 {
+            2
+        } else {
+            3
+        };
         let bias_state = config
             .bias_state
             .as_deref()
