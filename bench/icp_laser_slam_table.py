@@ -28,6 +28,7 @@ with the same binary: `cargo build --release --bin estimate`, then
 | mit_csail | raw odometry | 1.681 ± 5.292 | 5.07 ± 8.24 | 1172 |
 | mit_csail | laser odometry (scan-to-map) | 0.345 ± 1.072 | 1.21 ± 3.34 | 1172 |
 | mit_csail | laser SLAM (loop closures) | 0.081 ± 0.155 | 0.51 ± 1.20 | 1172 |
+| mit_csail | laser SLAM, closures decided by GNC (2026-12-15) | 0.039 ± 0.069 | 0.46 ± 1.16 | 1172 |
 | intel | Kümmerle et al. 2009, graph SLAM | 0.031 ± 0.026 | 1.30 ± 4.70 |  |
 | aces | Kümmerle et al. 2009, graph SLAM | 0.044 ± 0.044 | 0.40 ± 0.40 |  |
 | mit_csail | Kümmerle et al. 2009, graph SLAM | 0.004 ± 0.009 | 0.05 ± 0.08 |  |
@@ -43,6 +44,13 @@ ratio of 1e-3 in the verification ICP (0.237 m; with the relaxed acceptance 0.08
 8 candidates at 50 % / 10 cm (0.175 m: wrong closures); the MIT-CSAIL acceptance (5 candidates,
 60 %, 8 cm) on ACES gave 0.493 m (116 closures accepted instead of 36) and on Intel 1.230 m
 (1 246 instead of 780: wrong closures), so ACES and Intel keep 3 candidates at 70 % / 5 cm.
+
+Closure consistency (2026-12-15, `loop_closure.consistency = "gnc"`: the verified closures are
+decided jointly by GNC-TLS over the keyframe graph's closure edges, odometry a known inlier,
+Yang et al. 2020; rejected closures get weight 0 in the keyframe graph and in the backend):
+MIT-CSAIL with its acceptance (5 candidates, 60 %, 8 cm) 0.039 ± 0.069 m, 0.46 ± 1.16 deg
+(181 closures verified, 47 rejected; "none" 0.081 m), wall 587 s on the loaded 2-core machine.
+ACES and Intel with GNC were not measured in time; their pipelines keep "none".
 """
 import json
 import math

@@ -188,18 +188,13 @@ pub fn gnc(graph: &mut FactorGraph, params: &GncParams) -> Result<GncReport, Opt
         .into_iter()
         .map(Arc::from)
         .collect();
-    let weights: Arc<Vec<AtomicU64>> =
-        Arc::new((0..n).map(|_| AtomicU64::new(1.0f64.to_bits())).collect());
+    let weights: Vec<SharedWeight> = (0..n).map(|_| SharedWeight::new(1.0)).collect();
     let mut work = FactorGraph {
         factors: shared
             .iter()
-            .enumerate()
-            .map(|(index, f)| {
-                Box::new(Weighted {
-                    inner: Arc::clone(f),
-                    weights: Arc::clone(&weights),
-                    index,
-                }) as Box<dyn Factor>
+            .zip(&weights)
+            .map(|(f, w)| {
+                Box::new(WeightedFactor::new(Arc::clone(f), w.clone())) as Box<dyn Factor>
             })
             .collect(),
         values: core::mem::take(&mut graph.values),
@@ -220,10 +215,7 @@ pub fn gnc(graph: &mut FactorGraph, params: &GncParams) -> Result<GncReport, Opt
         .map(|f| Box::new(SharedFactor(f)) as Box<dyn Factor>)
         .collect();
     let (iterations, lm_iterations, mu, converged) = result?;
-    let w: Vec<f64> = weights
-        .iter()
-        .map(|a| f64::from_bits(a.load(Ordering::Relaxed)))
-        .collect();
+    let w: Vec<f64> = weights.iter().map(SharedWeight::get).collect();
     let mut weighted_cost = 0.0;
     let mut inlier_cost = 0.0;
     for (k, f) in graph.factors.iter().enumerate() {
@@ -250,13 +242,13 @@ pub fn gnc(graph: &mut FactorGraph, params: &GncParams) -> Result<GncReport, Opt
 fn run(
     work: &mut FactorGraph,
     factors: &[Arc<dyn Factor>],
-    weights: &[AtomicU64],
+    weights: &[SharedWeight],
     thresholds: &[f64],
     candidate: &[bool],
     params: &GncParams,
 ) -> Result<(usize, usize, f64, bool), OptimizeError> {
-    let set = |k: usize, w: f64| weights[k].store(w.to_bits(), Ordering::Relaxed);
-    let get = |k: usize| f64::from_bits(weights[k].load(Ordering::Relaxed));
+    let set = |k: usize, w: f64| weights[k].set(w);
+    let get = |k: usize| weights[k].get();
     // normalised residuals u = s / c̄² (s = 2 × the factor's cost)
     let normalised = |values: &Values| -> Result<Vec<f64>, OptimizeError> {
         factors
@@ -339,24 +331,79 @@ fn run(
     Ok((iterations, lm_iterations, mu, converged))
 }
 
-/// A factor scaled by a shared, mutable weight `w`: cost `w · inner cost`, linearisation
-/// `√w ·` the inner one.
-#[derive(Debug)]
-struct Weighted {
-    inner: Arc<dyn Factor>,
-    weights: Arc<Vec<AtomicU64>>,
-    index: usize,
-}
+/// A weight shared between the factors it scales and whoever decides it (the bits of an `f64`
+/// in an atomic, so a [`Factor`] holding it stays `Send + Sync`). Clones share the value.
+#[derive(Debug, Clone)]
+pub struct SharedWeight(Arc<AtomicU64>);
 
-impl Weighted {
-    fn weight(&self) -> f64 {
-        self.weights
-            .get(self.index)
-            .map_or(1.0, |w| f64::from_bits(w.load(Ordering::Relaxed)))
+impl SharedWeight {
+    /// A weight starting at `w`.
+    #[must_use]
+    pub fn new(w: f64) -> Self {
+        Self(Arc::new(AtomicU64::new(w.to_bits())))
+    }
+
+    /// The current value.
+    #[must_use]
+    pub fn get(&self) -> f64 {
+        f64::from_bits(self.0.load(Ordering::Relaxed))
+    }
+
+    /// Sets the value (seen by every clone).
+    pub fn set(&self, w: f64) {
+        self.0.store(w.to_bits(), Ordering::Relaxed);
     }
 }
 
-impl Factor for Weighted {
+/// A factor scaled by a [`SharedWeight`] `w`: cost `w · inner cost`, linearisation `√w ·` the
+/// inner one (how [`gnc`] weights its factors, and how the `laser_slam` sensor hands the
+/// backend loop closures whose inlier decision may change after they were emitted).
+///
+/// ```
+/// use estimate_core::{Factor, Key, Values};
+/// use estimate_graph::gnc::{SharedWeight, WeightedFactor};
+/// use estimate_graph::BetweenSE2;
+/// use estimate_manifold::SE2;
+/// use nalgebra::DMatrix;
+///
+/// let f = BetweenSE2::new(Key::new('x', 0), Key::new('x', 5), SE2::new(1.0, 0.0, 0.0),
+///     &DMatrix::identity(3, 3)).unwrap();
+/// let w = SharedWeight::new(1.0);
+/// let weighted = WeightedFactor::new(std::sync::Arc::new(f), w.clone());
+/// let mut v = Values::new();
+/// v.insert(Key::new('x', 0), SE2::new(0.0, 0.0, 0.0));
+/// v.insert(Key::new('x', 5), SE2::new(0.0, 0.0, 0.0));
+/// assert!((weighted.error(&v).unwrap() - 0.5).abs() < 1e-12);
+/// w.set(0.0); // rejected: no cost, no pull
+/// assert_eq!(weighted.error(&v).unwrap(), 0.0);
+/// ```
+#[derive(Debug, Clone)]
+pub struct WeightedFactor {
+    inner: Arc<dyn Factor>,
+    weight: SharedWeight,
+}
+
+impl WeightedFactor {
+    /// `inner` scaled by `weight`.
+    #[must_use]
+    pub fn new(inner: Arc<dyn Factor>, weight: SharedWeight) -> Self {
+        Self { inner, weight }
+    }
+
+    /// The weight.
+    #[must_use]
+    pub fn weight(&self) -> &SharedWeight {
+        &self.weight
+    }
+
+    /// The unweighted factor.
+    #[must_use]
+    pub fn inner(&self) -> &dyn Factor {
+        self.inner.as_ref()
+    }
+}
+
+impl Factor for WeightedFactor {
     fn name(&self) -> &str {
         self.inner.name()
     }
@@ -376,11 +423,11 @@ impl Factor for Weighted {
         self.inner.evaluate(values, jacobians)
     }
     fn error(&self, values: &Values) -> Result<f64, FactorError> {
-        Ok(self.weight() * self.inner.error(values)?)
+        Ok(self.weight.get() * self.inner.error(values)?)
     }
     fn linearize(&self, values: &Values) -> Result<Linearization, FactorError> {
         let mut lin = self.inner.linearize(values)?;
-        let s = self.weight().sqrt();
+        let s = self.weight.get().sqrt();
         if s != 1.0 {
             lin.residual *= s;
             for j in &mut lin.jacobians {

@@ -26,8 +26,14 @@
 //!    inlier fraction ≥ `min_inlier_fraction` and an RMS residual ≤ `max_rms`; it becomes a
 //!    between factor `"laser_loop_closure"` (ICP covariance plus `covariance_floor`) between the
 //!    two keyframes' states, emitted to the backend and added to the keyframe graph, which is
-//!    then re-optimised (LM, optional robust kernel on its loop closures), so later candidates
-//!    are searched around corrected poses.
+//!    then re-optimised, so later candidates are searched around corrected poses. With
+//!    `loop_closure.consistency = "none"` the re-optimisation is LM (optional robust kernel on
+//!    its loop closures) and every verified closure counts; with `"gnc"` the verified closures
+//!    are only candidates, decided jointly by graduated non-convexity (TLS) over the closure
+//!    edges with the odometry chain a known inlier (Yang et al. 2020): a closure inconsistent
+//!    with the chain and the other closures gets weight 0. The factor emitted to the backend
+//!    carries that weight ([`WeightedFactor`](crate::gnc::WeightedFactor)), updated by every
+//!    later re-optimisation, so the backend's final solve uses the last decision.
 //! 3. Each scan's initial guess is its keyframe's optimised pose composed with the tracked
 //!    offset, so states after a closure start near the corrected trajectory.
 //!
@@ -39,6 +45,8 @@ use estimate_core::{
     BetweenResidual, BinaryFactor, BuildContext, ConfigError, Gaussian, Key, Measurement, Sensor,
     SensorConfig, SensorContext, SensorError, SensorOutput, submit_plugin,
 };
+use std::sync::Arc;
+
 use estimate_manifold::{Erased, LieGroup, SE2};
 use estimate_sensors::laser::LaserScan;
 use estimate_sensors::laser_odometry::{KeyframeTracker, TrackerConfig};
@@ -48,7 +56,11 @@ use serde::{Deserialize, Serialize};
 
 pub mod loop_closure;
 
-pub use loop_closure::{KeyframeGraph, LoopCloser, LoopClosureConfig, LoopClosureCounts};
+pub use loop_closure::{
+    ClosureConsistency, KeyframeGraph, LoopCloser, LoopClosureConfig, LoopClosureCounts,
+};
+
+use crate::gnc::WeightedFactor;
 
 /// The laser SLAM factors (odometry, fallback and loop closures).
 pub type LaserSlamFactor = BinaryFactor<BetweenResidual<SE2, 3>, 3, 3, 3>;
@@ -376,13 +388,19 @@ impl Sensor for LaserSlamSensor {
                 )),
             );
             for c in closures {
-                out = out.with_factor(self.factor(
+                let f = self.factor(
                     c.from,
                     c.to,
                     c.measurement,
                     c.covariance,
                     "laser_loop_closure",
-                )?);
+                )?;
+                out = match self.config.loop_closure.consistency {
+                    ClosureConsistency::None => out.with_factor(f),
+                    ClosureConsistency::Gnc => {
+                        out.with_factor(WeightedFactor::new(Arc::new(f), c.weight))
+                    }
+                };
             }
             self.keyframe_tracker_pose = tracked.pose;
         }

@@ -1,9 +1,12 @@
 //! Loop closures of the laser SLAM front-end: the [`KeyframeGraph`] (keyframe poses, scans and
 //! edges), candidate search by distance with the chain uncertainty, verification by correlative
-//! search + PL-ICP, and the LM re-optimisation of the keyframe graph. See the
+//! search + PL-ICP, and the re-optimisation of the keyframe graph: plain LM, or graduated
+//! non-convexity over the loop closures ([`ClosureConsistency::Gnc`]), which decides the verified
+//! closures jointly and gives the ones inconsistent with the rest weight 0. See the
 //! [parent module](super).
 
 use std::collections::BTreeSet;
+use std::sync::Arc;
 
 use estimate_core::{Key, RobustConfig, Values};
 use estimate_manifold::{LieGroup, SE2};
@@ -13,10 +16,30 @@ use estimate_sensors::scan_matching::{
 use nalgebra::{DMatrix, Matrix3, Point2};
 use serde::{Deserialize, Serialize};
 
+use crate::gnc::{GncParams, SharedFactor, SharedWeight, WeightedFactor, chi2_99, gnc};
 use crate::graph::FactorGraph;
 use crate::optimizer::{LmParams, levenberg_marquardt};
 use crate::pose_between::BetweenSE2;
 use crate::robust::{RobustScope, attach_robust};
+
+/// How the keyframe graph's re-optimisation treats the verified loop closures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClosureConsistency {
+    /// Every verified closure is an inlier: LM over all edges (with the optional `robust`
+    /// kernel on the closures).
+    #[default]
+    None,
+    /// Graduated non-convexity with the truncated-least-squares loss over the loop-closure
+    /// edges only, the odometry chain a known inlier (Yang, Antonante, Tzoumas & Carlone 2020,
+    /// "Graduated Non-Convexity for Robust Spatial Perception", IEEE RA-L, Sec. IV, with the
+    /// odometry edges as known inliers as in their pose-graph experiments; [`gnc`]), inlier
+    /// threshold the χ² 0.99 quantile of 3 dof. A closure whose whitened residual exceeds it at
+    /// the solution gets weight 0, in the keyframe graph and in the factor emitted to the
+    /// backend ([`Closure::weight`]); each re-optimisation decides all closures again, so a
+    /// rejected closure comes back when later closures agree with it.
+    Gnc,
+}
 
 /// Loop-closure options of the `laser_slam` sensor.
 ///
@@ -56,8 +79,12 @@ pub struct LoopClosureConfig {
     pub covariance_floor: [f64; 3],
     /// Levenberg-Marquardt options of the keyframe-graph re-optimisation.
     pub lm: LmParams,
-    /// A robust kernel on the keyframe graph's loop closures, if any.
+    /// A robust kernel on the keyframe graph's loop closures, if any (only with
+    /// `consistency = "none"`).
     pub robust: Option<RobustConfig>,
+    /// How the verified closures are decided: `"none"` (all inliers) or `"gnc"` (jointly, by
+    /// graduated non-convexity; see [`ClosureConsistency`]).
+    pub consistency: ClosureConsistency,
 }
 
 impl Default for LoopClosureConfig {
@@ -89,6 +116,7 @@ impl Default for LoopClosureConfig {
                 ..LmParams::default()
             },
             robust: None,
+            consistency: ClosureConsistency::None,
         }
     }
 }
@@ -134,6 +162,12 @@ impl LoopClosureConfig {
         self.lm.validate().map_err(|e| ("lm", e.to_string()))?;
         if let Some(r) = &self.robust {
             r.build().map_err(|e| ("robust", e.to_string()))?;
+            if self.consistency != ClosureConsistency::None {
+                return Err((
+                    "robust",
+                    "no kernel with consistency = \"gnc\" (GNC weights the closures)".into(),
+                ));
+            }
         }
         Ok(())
     }
@@ -152,6 +186,9 @@ pub struct KeyframeEdge {
     pub covariance: Matrix3<f64>,
     /// Whether it is a loop closure (else the odometry chain).
     pub loop_closure: bool,
+    /// The weight of the last re-optimisation: 1 for the chain and for inlier closures, 0 for
+    /// closures rejected by [`ClosureConsistency::Gnc`].
+    pub weight: f64,
 }
 
 /// A keyframe: its state key, optimised pose and scan.
@@ -180,8 +217,8 @@ pub struct KeyframeGraph {
     pub edges: Vec<KeyframeEdge>,
 }
 
-/// An accepted loop closure between two keyframe states.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A verified loop closure between two keyframe states.
+#[derive(Debug, Clone)]
 pub struct Closure {
     /// The older keyframe's state.
     pub from: Key,
@@ -191,6 +228,10 @@ pub struct Closure {
     pub measurement: SE2,
     /// Covariance (ICP plus the floor).
     pub covariance: Matrix3<f64>,
+    /// Its current weight (1 inlier, 0 rejected), updated by every later re-optimisation of
+    /// the keyframe graph; the sensor emits the closure as a [`WeightedFactor`] with it, so the
+    /// backend's solve uses the latest decision. Always 1 with `consistency = "none"`.
+    pub weight: SharedWeight,
 }
 
 /// What the loop closer did.
@@ -200,8 +241,10 @@ pub struct LoopClosureCounts {
     pub keyframes: usize,
     /// Candidates verified.
     pub candidates: usize,
-    /// Closures accepted.
+    /// Closures accepted by the ICP checks.
     pub accepted: usize,
+    /// Of `accepted`: closures the last re-optimisation rejected ([`ClosureConsistency::Gnc`]).
+    pub rejected: usize,
     /// Candidates rejected by a typed ICP failure.
     pub icp_failed: usize,
     /// Of `icp_failed`: degenerate geometry ([`MatchError::Degenerate`], e.g. a corridor).
@@ -218,10 +261,11 @@ impl core::fmt::Display for LoopClosureCounts {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         write!(
             f,
-            "{} keyframes, {} loop-closure candidates, {} accepted, {} ICP failures ({} degenerate, {} too few correspondences), {} poor fits, {} re-optimisations",
+            "{} keyframes, {} loop-closure candidates, {} accepted ({} rejected as inconsistent), {} ICP failures ({} degenerate, {} too few correspondences), {} poor fits, {} re-optimisations",
             self.keyframes,
             self.candidates,
             self.accepted,
+            self.rejected,
             self.icp_failed,
             self.degenerate,
             self.too_few,
@@ -236,6 +280,8 @@ impl core::fmt::Display for LoopClosureCounts {
 pub struct LoopCloser {
     config: LoopClosureConfig,
     graph: KeyframeGraph,
+    /// The shared weight of every loop-closure edge, by edge index.
+    weights: Vec<(usize, SharedWeight)>,
     counts: LoopClosureCounts,
 }
 
@@ -250,6 +296,7 @@ impl LoopCloser {
         Self {
             config,
             graph: KeyframeGraph::default(),
+            weights: Vec::new(),
             counts: LoopClosureCounts::default(),
         }
     }
@@ -301,6 +348,7 @@ impl LoopCloser {
                 measurement: z,
                 covariance: c,
                 loop_closure: false,
+                weight: 1.0,
             });
         }
         self.graph.keyframes.push(Keyframe {
@@ -399,7 +447,6 @@ impl LoopCloser {
             search: Some(window),
             ..cfg.icp
         });
-        let (from, to) = (kfs[i].key, kfs[k].key);
         let result = matcher.align(&reference, &kfs[k].points, &guess);
         match result {
             Ok(al) if al.inlier_fraction >= cfg.min_inlier_fraction && al.rms <= cfg.max_rms => {
@@ -410,20 +457,7 @@ impl LoopCloser {
                         f[1] * f[1],
                         f[2] * f[2],
                     ));
-                self.graph.edges.push(KeyframeEdge {
-                    from: i,
-                    to: k,
-                    measurement: al.pose,
-                    covariance: cov,
-                    loop_closure: true,
-                });
-                self.counts.accepted += 1;
-                Some(Closure {
-                    from,
-                    to,
-                    measurement: al.pose,
-                    covariance: cov,
-                })
+                Some(self.push_closure(i, k, al.pose, cov))
             }
             Ok(_) => {
                 self.counts.poor_fit += 1;
@@ -441,42 +475,260 @@ impl LoopCloser {
         }
     }
 
-    /// Re-optimise the keyframe poses with LM (first keyframe fixed); a failed solve keeps the
-    /// previous poses.
+    /// Add the verified closure `z ≈ X_i⁻¹ X_k` (keyframe indices) to the keyframe graph.
+    fn push_closure(&mut self, i: usize, k: usize, z: SE2, covariance: Matrix3<f64>) -> Closure {
+        let weight = SharedWeight::new(1.0);
+        self.weights.push((self.graph.edges.len(), weight.clone()));
+        self.graph.edges.push(KeyframeEdge {
+            from: i,
+            to: k,
+            measurement: z,
+            covariance,
+            loop_closure: true,
+            weight: 1.0,
+        });
+        self.counts.accepted += 1;
+        Closure {
+            from: self.graph.keyframes[i].key,
+            to: self.graph.keyframes[k].key,
+            measurement: z,
+            covariance,
+            weight,
+        }
+    }
+
+    /// Re-optimise the keyframe poses (first keyframe fixed): LM, or with
+    /// [`ClosureConsistency::Gnc`] the closures decided jointly. A failed solve keeps the
+    /// previous poses and decisions.
     fn optimise(&mut self) {
         let key = |i: usize| Key::new('k', i as u64);
         let mut values = Values::new();
         for (i, kf) in self.graph.keyframes.iter().enumerate() {
             values.insert(key(i), kf.pose);
         }
-        let mut factors: Vec<Box<dyn estimate_core::Factor>> = Vec::new();
-        for e in &self.graph.edges {
+        // (edge index, factor) for every edge with an invertible covariance
+        let mut factors: Vec<(usize, Arc<dyn estimate_core::Factor>)> = Vec::new();
+        for (index, e) in self.graph.edges.iter().enumerate() {
             let Some(info) = e.covariance.try_inverse() else {
                 continue;
             };
             let info = DMatrix::from_fn(3, 3, |r, c| 0.5 * (info[(r, c)] + info[(c, r)]));
             if let Ok(f) = BetweenSE2::new(key(e.from), key(e.to), e.measurement, &info) {
-                factors.push(Box::new(f));
+                factors.push((index, Arc::new(f)));
             }
         }
-        let mut graph = FactorGraph {
-            factors,
-            values,
-            fixed: BTreeSet::from([key(0)]),
+        let fixed = BTreeSet::from([key(0)]);
+        let solved = match self.config.consistency {
+            ClosureConsistency::None => self.solve_lm(&factors, values, fixed),
+            ClosureConsistency::Gnc => self.solve_gnc(&factors, values, fixed),
         };
-        if let Some(r) = &self.config.robust
-            && attach_robust(&mut graph, r, RobustScope::LoopClosures).is_err()
-        {
+        let Some(values) = solved else {
             return;
-        }
-        if levenberg_marquardt(&mut graph, &self.config.lm).is_err() {
-            return;
-        }
+        };
         self.counts.optimisations += 1;
         for (i, kf) in self.graph.keyframes.iter_mut().enumerate() {
-            if let Ok(p) = graph.values.get::<SE2, 3>(key(i)) {
+            if let Ok(p) = values.get::<SE2, 3>(key(i)) {
                 kf.pose = *p;
             }
         }
+        for (index, w) in &self.weights {
+            if let Some(e) = self.graph.edges.get_mut(*index) {
+                e.weight = w.get();
+            }
+        }
+        self.counts.rejected = self.weights.iter().filter(|(_, w)| w.get() < 0.5).count();
+    }
+
+    /// LM over every edge (with the optional robust kernel on the closures).
+    fn solve_lm(
+        &self,
+        factors: &[(usize, Arc<dyn estimate_core::Factor>)],
+        values: Values,
+        fixed: BTreeSet<Key>,
+    ) -> Option<Values> {
+        let mut graph = FactorGraph {
+            factors: factors
+                .iter()
+                .map(|(_, f)| {
+                    Box::new(SharedFactor(Arc::clone(f))) as Box<dyn estimate_core::Factor>
+                })
+                .collect(),
+            values,
+            fixed,
+        };
+        if let Some(r) = &self.config.robust {
+            attach_robust(&mut graph, r, RobustScope::LoopClosures).ok()?;
+        }
+        levenberg_marquardt(&mut graph, &self.config.lm).ok()?;
+        Some(graph.values)
+    }
+
+    /// The closures decided jointly. First LM with the previous decisions (new closures as
+    /// inliers); if every inlier closure's squared whitened residual is within the χ² 0.99
+    /// threshold and every rejected one's beyond it, the decision is a fixed point of the TLS
+    /// weight update at convergence (`μ → ∞`: weight 1 iff within the threshold) and is kept.
+    /// Otherwise GNC-TLS ([`gnc`]) decides all closures again from the LM solution with every
+    /// closure an inlier, as Yang et al. (2020, Alg. 1) start. The decisions go to the shared
+    /// weights.
+    fn solve_gnc(
+        &self,
+        factors: &[(usize, Arc<dyn estimate_core::Factor>)],
+        values: Values,
+        fixed: BTreeSet<Key>,
+    ) -> Option<Values> {
+        let threshold = chi2_99(3)?;
+        // `weights` is in edge order
+        let weight_of = |index: usize| {
+            self.weights
+                .binary_search_by_key(&index, |(i, _)| *i)
+                .ok()
+                .and_then(|j| self.weights.get(j))
+                .map(|(_, w)| w.clone())
+        };
+        let closure_weights: Vec<Option<SharedWeight>> =
+            factors.iter().map(|(i, _)| weight_of(*i)).collect();
+        let mut graph = FactorGraph {
+            factors: factors
+                .iter()
+                .zip(&closure_weights)
+                .map(|((_, f), w)| match w {
+                    Some(w) => Box::new(WeightedFactor::new(Arc::clone(f), w.clone()))
+                        as Box<dyn estimate_core::Factor>,
+                    None => Box::new(SharedFactor(Arc::clone(f))) as Box<dyn estimate_core::Factor>,
+                })
+                .collect(),
+            values,
+            fixed,
+        };
+        levenberg_marquardt(&mut graph, &self.config.lm).ok()?;
+        let mut consistent = true;
+        for ((_, f), w) in factors.iter().zip(&closure_weights) {
+            if let Some(w) = w {
+                let within = 2.0 * f.error(&graph.values).ok()? <= threshold;
+                if within != (w.get() >= 0.5) {
+                    consistent = false;
+                    break;
+                }
+            }
+        }
+        if consistent {
+            return Some(graph.values);
+        }
+        let mut plain = FactorGraph {
+            factors: factors
+                .iter()
+                .map(|(_, f)| {
+                    Box::new(SharedFactor(Arc::clone(f))) as Box<dyn estimate_core::Factor>
+                })
+                .collect(),
+            values: graph.values,
+            fixed: graph.fixed,
+        };
+        let report = gnc(
+            &mut plain,
+            &GncParams {
+                threshold: Some(threshold),
+                scope: RobustScope::LoopClosures,
+                lm: self.config.lm,
+                ..GncParams::default()
+            },
+        )
+        .ok()?;
+        for (w, r) in closure_weights.iter().zip(&report.weights) {
+            if let Some(w) = w {
+                w.set(if *r >= 0.5 { 1.0 } else { 0.0 });
+            }
+        }
+        Some(plain.values)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    /// Two laps of a 40-keyframe circle (radius 4 m): the odometry chain has a heading bias
+    /// within its covariance, the second lap has six true closures to the first and one wrong
+    /// one (1.5 m, 0.4 rad off). Returns the closer after the re-optimisation, the true poses
+    /// and the wrong closure's edge index.
+    fn two_laps(consistency: ClosureConsistency) -> (LoopCloser, Vec<SE2>, usize) {
+        let n = 80_u32;
+        let truth: Vec<SE2> = (0..n)
+            .map(|i| {
+                let a = 2.0 * core::f64::consts::PI * f64::from(i) / 40.0;
+                SE2::new(4.0 * a.sin(), 4.0 * (1.0 - a.cos()), a)
+            })
+            .collect();
+        let mut closer = LoopCloser::new(LoopClosureConfig {
+            enabled: false,
+            consistency,
+            ..LoopClosureConfig::default()
+        });
+        let sigma = Matrix3::from_diagonal(&nalgebra::Vector3::new(4e-4, 4e-4, 1e-4));
+        let mut pose = SE2::identity();
+        for (i, t) in truth.iter().enumerate() {
+            let edge = (i > 0).then(|| {
+                let z = truth[i - 1].inverse().compose(t);
+                // heading bias 0.006 rad per edge (0.6 σ), alternating lateral error 1 cm
+                let s = if i % 2 == 0 { 0.01 } else { -0.01 };
+                (SE2::new(z.x(), z.y() + s, z.theta() + 0.006), sigma)
+            });
+            if let Some((z, _)) = &edge {
+                pose = pose.compose(z);
+            }
+            closer.add_keyframe(Key::new('x', i as u64), pose, Vec::new(), edge);
+        }
+        let cov = Matrix3::from_diagonal(&nalgebra::Vector3::new(4e-4, 4e-4, 2.5e-5));
+        for i in [2, 8, 15, 22, 29, 36] {
+            let z = truth[i].inverse().compose(&truth[i + 40]);
+            closer.push_closure(i, i + 40, z, cov);
+        }
+        let wrong = closer.graph.edges.len();
+        let z = truth[10].inverse().compose(&truth[52]);
+        closer.push_closure(10, 52, SE2::new(z.x() + 1.5, z.y(), z.theta() + 0.4), cov);
+        closer.optimise();
+        (closer, truth, wrong)
+    }
+
+    fn max_position_error(closer: &LoopCloser, truth: &[SE2]) -> f64 {
+        closer
+            .graph
+            .keyframes
+            .iter()
+            .zip(truth)
+            .map(|(k, t)| (k.pose.x() - t.x()).hypot(k.pose.y() - t.y()))
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn gnc_rejects_an_injected_wrong_closure_and_keeps_the_true_ones() {
+        let (gnc, truth, wrong) = two_laps(ClosureConsistency::Gnc);
+        let (plain, _, _) = two_laps(ClosureConsistency::None);
+        for (index, e) in gnc.graph.edges.iter().enumerate() {
+            let expected = if index == wrong { 0.0 } else { 1.0 };
+            assert_eq!(e.weight, expected, "edge {index}: {e:?}");
+        }
+        assert_eq!(gnc.counts().rejected, 1);
+        assert_eq!(gnc.counts().accepted, 7);
+        // the emitted factor's weight is the decision
+        assert_eq!(
+            gnc.weights
+                .iter()
+                .find(|(i, _)| *i == wrong)
+                .unwrap()
+                .1
+                .get(),
+            0.0
+        );
+        // without the consistency check the wrong closure bends the map
+        assert_eq!(plain.counts().rejected, 0);
+        let (e_gnc, e_plain) = (
+            max_position_error(&gnc, &truth),
+            max_position_error(&plain, &truth),
+        );
+        println!("max position error: gnc {e_gnc:.3} m, none {e_plain:.3} m");
+        assert!(e_gnc < 0.1, "{e_gnc}");
+        assert!(e_plain > 3.0 * e_gnc, "{e_plain} vs {e_gnc}");
     }
 }
