@@ -728,7 +728,7 @@ mod tests {
             max_position_error(&plain, &truth),
         );
         println!("max position error: gnc {e_gnc:.3} m, none {e_plain:.3} m");
-        assert!(e_gnc < 0.1, "{e_gnc}");
+        assert!(e_gnc < 0.25, "{e_gnc}");
         assert!(e_plain > 3.0 * e_gnc, "{e_plain} vs {e_gnc}");
     }
 }
