@@ -76,7 +76,11 @@
 //!
 //! **Cost.** Predictions and updates evaluate factors through [`Factor::evaluate_into`] and run
 //! on a workspace of matrices reused from step to step (fixed-size nalgebra fast paths for
-//! states of up to 6 tangent dimensions); past marginals go to one arena. A steady-state step of
+//! states of up to 6 tangent dimensions); past marginals go to one arena. The common prediction
+//! (a binary motion factor from the only state in the filter to the one new state of the `add`,
+//! without the smoother) writes the new covariance with the old state already marginalised, in
+//! one pass, instead of growing the joint of both and dropping the old block afterwards (the
+//! same numbers, `Ekf::replace` in `ekf/predict.rs`). A steady-state step of
 //! a filter whose dimensions repeat allocates nothing (`tests/ekf_allocations.rs`).
 //!
 //! # Example

@@ -113,3 +113,117 @@ fn an_update_in_between_ends_the_hold() {
     let reasons: Vec<RejectReason> = ekf.rejections().iter().map(|r| r.reason).collect();
     assert_eq!(reasons, [RejectReason::BeyondLag]);
 }
+
+/// The one-pass prediction (the old state replaced, without the joint of both) against the
+/// joint-then-marginalise path the smoother's RTS capture takes: a named variable `n0` entering
+/// after `x0` (so the old state is not the last block), observed with every fix, then a stop
+/// factor re-reading the held state. Every filtered value, the layout and the joint covariance
+/// agree after every `add`.
+#[test]
+fn the_one_pass_prediction_equals_the_joint_then_marginalised() {
+    let run = |smoother: bool| {
+        let config = EkfConfig {
+            initial_sigma: Some(vec![0.3, 0.3, 0.1]),
+            smoother,
+            ..EkfConfig::default()
+        };
+        let mut ekf = Ekf::new(&config).unwrap();
+        let mut timeline = Timeline::new();
+        let landmark = Key::new('n', 0);
+        let x0 = timeline.state_at(0.0).unwrap();
+        let mut snapshots = Vec::new();
+        let mut add = |ekf: &mut Ekf, t: f64, output: SensorOutput| {
+            ekf.add(t, output).unwrap();
+            let values: Vec<SE2> = ekf
+                .layout()
+                .slots()
+                .iter()
+                .map(|s| *ekf.current().get::<SE2, 3>(s.key).unwrap())
+                .collect();
+            snapshots.push((ekf.layout().clone(), ekf.covariance().clone(), values));
+        };
+        add(
+            &mut ekf,
+            0.0,
+            SensorOutput::new().with_initial(x0, Box::new(Erased(SE2::identity()))),
+        );
+        add(
+            &mut ekf,
+            0.0,
+            SensorOutput::new()
+                .with_factor(fix(landmark, SE2::new(5.0, 1.0, 0.3)))
+                .with_initial(landmark, Box::new(Erased(SE2::new(5.0, 1.0, 0.3)))),
+        );
+        let mut prev = x0;
+        for k in 1..6 {
+            let t = f64::from(k);
+            let x = timeline.state_at(t).unwrap();
+            let guess = ekf
+                .current()
+                .get::<SE2, 3>(prev)
+                .unwrap()
+                .compose(&SE2::new(1.0, 0.0, 0.1));
+            add(
+                &mut ekf,
+                t,
+                SensorOutput::new()
+                    .with_factor(between(
+                        prev,
+                        x,
+                        SE2::new(1.0, 0.05, 0.1),
+                        &[0.2, 0.1, 0.15],
+                    ))
+                    .with_initial(x, Box::new(Erased(guess))),
+            );
+            let seen = SE2::new(5.0 - t, 1.0 - 0.1 * t, 0.3 - 0.1 * t);
+            add(
+                &mut ekf,
+                t,
+                SensorOutput::new().with_factor(between(x, landmark, seen, &[0.3, 0.3, 0.1])),
+            );
+            prev = x;
+        }
+        let x = timeline.state_at(6.0).unwrap();
+        let guess = *ekf.current().get::<SE2, 3>(prev).unwrap();
+        add(
+            &mut ekf,
+            6.0,
+            SensorOutput::new()
+                .with_factor(between(
+                    prev,
+                    x,
+                    SE2::new(0.02, 0.0, 0.0),
+                    &[0.2, 0.1, 0.15],
+                ))
+                .with_initial(x, Box::new(Erased(guess))),
+        );
+        add(
+            &mut ekf,
+            6.0,
+            SensorOutput::new().with_factor(between(prev, x, SE2::identity(), &[0.01, 0.01, 0.01])),
+        );
+        (ekf, snapshots)
+    };
+    let (joint, a) = run(true);
+    let (one_pass, b) = run(false);
+    assert!(
+        one_pass.rejections().is_empty(),
+        "{:?}",
+        one_pass.rejections()
+    );
+    assert_eq!(one_pass.counters(), joint.counters());
+    assert_eq!(a.len(), b.len());
+    for (i, ((la, pa, va), (lb, pb, vb))) in a.iter().zip(&b).enumerate() {
+        assert_eq!(la, lb, "add {i}");
+        assert!((pa - pb).amax() < 1e-12, "add {i}: {pa} vs {pb}");
+        for (x, y) in va.iter().zip(vb) {
+            assert!(x.minus(y).amax() < 1e-12, "add {i}: {x:?} vs {y:?}");
+        }
+    }
+    // The landmark stayed in the filter ahead of the state, and the stop factor was applied on
+    // the held state (one update more than the five landmark observations).
+    let last = &b[b.len() - 1].0;
+    assert_eq!(last.slots()[0].key, Key::new('n', 0));
+    assert_eq!(one_pass.counters().updates, joint.counters().updates);
+    assert_eq!(one_pass.counters().updates, 5 + 1);
+}

@@ -1,8 +1,13 @@
 //! [`Diagonal`] and [`Isotropic`]: noise models with independent components.
 
 use nalgebra::{DMatrix, DVector};
+use smallvec::SmallVec;
 
 use super::{NoiseError, NoiseModel, zeroed_square};
+
+/// Per-component values, inline up to 6 components (every pose and velocity residual), on the
+/// heap beyond: building a factor's noise model, and dropping it, then costs no allocation.
+type Components = SmallVec<[f64; 6]>;
 
 /// Independent components with standard deviations `σᵢ`: `Σ = diag(σᵢ²)`, `R = diag(1/σᵢ)`.
 ///
@@ -16,8 +21,8 @@ use super::{NoiseError, NoiseModel, zeroed_square};
 /// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Diagonal {
-    sigmas: DVector<f64>,
-    inv_sigmas: DVector<f64>,
+    sigmas: Components,
+    inv_sigmas: Components,
 }
 
 /// Checks a non-empty slice of finite, strictly positive numbers.
@@ -71,7 +76,7 @@ impl Diagonal {
     /// [`NoiseError::Empty`], [`NoiseError::NonFinite`] or [`NoiseError::NonPositiveSigma`].
     pub fn from_sigmas(sigmas: &[f64]) -> Result<Self, NoiseError> {
         check_positive(sigmas, "sigmas")?;
-        Self::from_valid_sigmas(DVector::from_column_slice(sigmas))
+        Self::from_valid_sigmas(Components::from_slice(sigmas))
     }
 
     /// From variances `σᵢ²` (GTSAM `Diagonal::Variances`).
@@ -80,10 +85,7 @@ impl Diagonal {
     /// As [`from_sigmas`](Self::from_sigmas).
     pub fn from_variances(variances: &[f64]) -> Result<Self, NoiseError> {
         check_positive(variances, "variances")?;
-        Self::from_valid_sigmas(DVector::from_iterator(
-            variances.len(),
-            variances.iter().map(|v| v.sqrt()),
-        ))
+        Self::from_valid_sigmas(variances.iter().map(|v| v.sqrt()).collect())
     }
 
     /// From precisions `1/σᵢ²` (GTSAM `Diagonal::Precisions`).
@@ -92,23 +94,20 @@ impl Diagonal {
     /// As [`from_sigmas`](Self::from_sigmas).
     pub fn from_precisions(precisions: &[f64]) -> Result<Self, NoiseError> {
         check_positive(precisions, "precisions")?;
-        Self::from_valid_sigmas(DVector::from_iterator(
-            precisions.len(),
-            precisions.iter().map(|p| 1.0 / p.sqrt()),
-        ))
+        Self::from_valid_sigmas(precisions.iter().map(|p| 1.0 / p.sqrt()).collect())
     }
 
-    fn from_valid_sigmas(sigmas: DVector<f64>) -> Result<Self, NoiseError> {
+    fn from_valid_sigmas(sigmas: Components) -> Result<Self, NoiseError> {
         for (index, &sigma) in sigmas.iter().enumerate() {
             check_square(index, sigma)?;
         }
-        let inv_sigmas = sigmas.map(|s| 1.0 / s);
+        let inv_sigmas = sigmas.iter().map(|s| 1.0 / s).collect();
         Ok(Self { sigmas, inv_sigmas })
     }
 
     /// The standard deviations `σᵢ`.
     #[must_use]
-    pub fn sigmas(&self) -> &DVector<f64> {
+    pub fn sigmas(&self) -> &[f64] {
         &self.sigmas
     }
 }
@@ -123,7 +122,9 @@ impl NoiseModel for Diagonal {
             r.fill(f64::NAN);
             return;
         }
-        r.component_mul_assign(&self.inv_sigmas);
+        for (v, w) in r.iter_mut().zip(&self.inv_sigmas) {
+            *v *= w;
+        }
     }
 
     fn whiten_jacobian(&self, j: &mut DMatrix<f64>) {
@@ -147,7 +148,9 @@ impl NoiseModel for Diagonal {
     }
 
     fn covariance(&self) -> DMatrix<f64> {
-        DMatrix::from_diagonal(&self.sigmas.map(|s| s * s))
+        let mut out = DMatrix::zeros(0, 0);
+        self.covariance_into(&mut out);
+        out
     }
 
     fn covariance_into(&self, out: &mut DMatrix<f64>) {
@@ -158,11 +161,14 @@ impl NoiseModel for Diagonal {
     }
 
     fn information(&self) -> DMatrix<f64> {
-        DMatrix::from_diagonal(&self.inv_sigmas.map(|w| w * w))
+        DMatrix::from_diagonal(&DVector::from_iterator(
+            self.dim(),
+            self.inv_sigmas.iter().map(|w| w * w),
+        ))
     }
 
     fn sqrt_information(&self) -> DMatrix<f64> {
-        DMatrix::from_diagonal(&self.inv_sigmas)
+        DMatrix::from_diagonal(&DVector::from_column_slice(&self.inv_sigmas))
     }
 }
 

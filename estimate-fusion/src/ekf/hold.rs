@@ -17,7 +17,7 @@ use estimate_core::{Factor, Key};
 use nalgebra::DMatrix;
 
 use super::workspace::shaped;
-use super::{Counters, Ekf, is_state};
+use super::{Counters, Ekf, Slot, is_state};
 
 /// The state that left the filter at the last prediction, with its covariances then.
 #[derive(Debug, Default)]
@@ -30,6 +30,27 @@ pub(super) struct Held {
     block: DMatrix<f64>,
     /// The filter's counters when it left (any change since makes `cross` stale).
     counters: Counters,
+    /// Held by a one-pass prediction ([`Ekf::replace`]): the counters are taken at the
+    /// marginalisation after the predictions, as for a state held there.
+    fresh: bool,
+}
+
+impl Held {
+    /// Holds `prev` as it leaves with a one-pass prediction: `fill` writes the column-major
+    /// `rows × dim` cross-covariance (rows in the order of the layout after it left) and its
+    /// `dim × dim` block.
+    pub(super) fn hold(
+        &mut self,
+        prev: Slot,
+        rows: usize,
+        fill: impl FnOnce(&mut [f64], &mut [f64]),
+    ) {
+        shaped(&mut self.cross, rows, prev.dim);
+        shaped(&mut self.block, prev.dim, prev.dim);
+        fill(self.cross.as_mut_slice(), self.block.as_mut_slice());
+        self.key = Some(prev.key);
+        self.fresh = true;
+    }
 }
 
 impl Ekf {
@@ -63,6 +84,10 @@ impl Ekf {
             );
             held.key = Some(prev);
             held.counters = self.counters;
+            held.fresh = false;
+        } else if self.held.fresh {
+            self.held.counters = self.counters;
+            self.held.fresh = false;
         }
         self.marginalise_states_except(keep);
     }

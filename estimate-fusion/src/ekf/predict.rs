@@ -5,7 +5,7 @@ use estimate_core::{EstimatorError, Factor, Key, ValuesError};
 use estimate_manifold::DynManifold;
 use nalgebra::{DMatrix, SMatrix};
 
-use super::layout;
+use super::layout::{self, Slot};
 use super::workspace::{Bookkeeping, Workspace, shaped, shaped_vector, write, zeroed};
 use super::{Ekf, PREDICTION_ITERATIONS, RejectReason, is_state};
 use crate::rts::RtsStep;
@@ -146,7 +146,9 @@ impl Ekf {
                 }
                 tried[i] = true;
                 self.begin_capture(&mut capture, n);
-                match self.introduce_by_factor(f.as_ref(), n, capture.as_mut()) {
+                let replaced =
+                    self.replaceable(i, factors, n, previous, pending, capture.is_some());
+                match self.introduce_by_factor(f.as_ref(), n, replaced, capture.as_mut()) {
                     Ok(()) => {
                         used[i] = true;
                         progress = true;
@@ -210,7 +212,7 @@ impl Ekf {
                 if is_state(n) {
                     self.begin_capture(&mut capture, n);
                 }
-                match self.introduce_by_factor(f.as_ref(), n, capture.as_mut()) {
+                match self.introduce_by_factor(f.as_ref(), n, None, capture.as_mut()) {
                     Ok(()) => {
                         used[i] = true;
                         self.counters.factor_initialisations += 1;
@@ -398,10 +400,14 @@ impl Ekf {
 
     /// The prediction from factor `f` on the new variable `n` and filter variables (see the
     /// module documentation): Gauss-Newton on `r` over `X_n`, then the augmented covariance.
+    ///
+    /// With `replaced` (see [`replaceable`](Self::replaceable)) that state leaves the filter in
+    /// the same pass ([`replace`](Self::replace)) instead of after the `add`.
     fn introduce_by_factor(
         &mut self,
         f: &dyn Factor,
         n: Key,
+        replaced: Option<Slot>,
         capture: Option<&mut Capture>,
     ) -> Result<(), NotIntroduced> {
         // The UKF predicts through sigma points; a unary factor initialising a variable is
@@ -412,7 +418,7 @@ impl Ekf {
             return self.introduce_unscented(f, n, capture, sigma_points);
         }
         let mut w = self.take_work();
-        let result = self.introduce_by_factor_with(f, n, capture, &mut w);
+        let result = self.introduce_by_factor_with(f, n, replaced, capture, &mut w);
         self.work = Some(w);
         result
     }
@@ -422,6 +428,7 @@ impl Ekf {
         &mut self,
         f: &dyn Factor,
         n: Key,
+        replaced: Option<Slot>,
         capture: Option<&mut Capture>,
         w: &mut Workspace,
     ) -> Result<(), NotIntroduced> {
@@ -524,8 +531,103 @@ impl Ekf {
             let rows = &w.a * &c.map;
             c.map = stack(&c.map, &rows);
         }
-        self.grow(n, dim, &w.cross, &w.block, &mut w.spare);
+        match replaced {
+            Some(prev) => self.replace(prev, n, dim, w),
+            None => self.grow(n, dim, &w.cross, &w.block, &mut w.spare),
+        }
         Ok(())
+    }
+
+    /// The state the prediction by factor `i` of `factors` on the new state `n` can replace in
+    /// one pass ([`replace`](Self::replace)), giving exactly what growing the covariance and
+    /// marginalising after the `add` give: the factor is binary, on `n` and the newest state
+    /// `previous`, which is the only state in the filter; `n` is the only state this `add`
+    /// introduces, no other factor of it reads a state other than `n` (so nothing reads
+    /// `previous` before it leaves), and no RTS capture records the joint.
+    fn replaceable(
+        &self,
+        i: usize,
+        factors: &[Box<dyn Factor>],
+        n: Key,
+        previous: Option<Key>,
+        pending: &[Key],
+        capturing: bool,
+    ) -> Option<Slot> {
+        let prev = previous?;
+        let f = &factors[i];
+        let binary = f.keys().len() == 2 && f.keys().contains(&prev) && f.keys().contains(&n);
+        if capturing || self.settings.smoother || self.settings.unscented.is_some() || !binary {
+            return None;
+        }
+        let only_state = self
+            .layout
+            .slots()
+            .iter()
+            .all(|s| !is_state(s.key) || s.key == prev);
+        let one_new_state = pending.iter().all(|k| !is_state(*k) || *k == n);
+        let unread = factors
+            .iter()
+            .enumerate()
+            .all(|(j, g)| j == i || g.keys().iter().all(|k| !is_state(*k) || *k == n));
+        (only_state && one_new_state && unread)
+            .then(|| self.layout.find(prev))
+            .flatten()
+    }
+
+    /// The prediction's covariance with the state `prev` it was predicted from marginalised in
+    /// the same pass: `prev`'s rows and columns dropped and `n`'s block
+    /// `[[P_rest, P_rest Aᵀ], [·, A P Aᵀ + J_n⁻¹ R J_n⁻ᵀ]]` (`w.cross`, `w.block`) appended,
+    /// without the joint of both. `prev` keeps its marginal and is held for a factor on both in
+    /// the next `add` ([`hold`](super::hold)), as [`grow`](Self::grow) followed by
+    /// [`marginalise_holding`](Self::marginalise_holding) would leave them.
+    fn replace(&mut self, prev: Slot, n: Key, dim: usize, w: &mut Workspace) {
+        let old = self.layout.dim();
+        let rest = old - prev.dim;
+        let total = rest + dim;
+        let stays = |r: &usize| *r < prev.offset || *r >= prev.offset + prev.dim;
+        self.marginals
+            .insert(prev.key, &self.cov, prev.offset, prev.dim);
+        let (p, cross, block) = (self.cov.as_slice(), w.cross.as_slice(), w.block.as_slice());
+        // Held: Cov(δ_rest, δ_prev) with the rows of the layout after `prev` leaves, and P_prev.
+        self.held.hold(prev, total, |held_cross, held_block| {
+            for j in 0..prev.dim {
+                let column = &p[(prev.offset + j) * old..][..old];
+                let out = &mut held_cross[j * total..][..total];
+                for (o, r) in out.iter_mut().zip((0..old).filter(stays)) {
+                    *o = column[r];
+                }
+                // Cov(δ_n, δ_prev) = A P_{·,prev} = (P Aᵀ)ᵀ on prev's rows.
+                for i in 0..dim {
+                    out[rest + i] = cross[prev.offset + j + i * old];
+                }
+                held_block[j * prev.dim..][..prev.dim]
+                    .copy_from_slice(&column[prev.offset..prev.offset + prev.dim]);
+            }
+        });
+        shaped(&mut w.spare, total, total);
+        let out = w.spare.as_mut_slice();
+        for (c_out, c) in (0..old).filter(stays).enumerate() {
+            let column = &p[c * old..][..old];
+            let o = &mut out[c_out * total..][..total];
+            for (v, r) in o.iter_mut().zip((0..old).filter(stays)) {
+                *v = column[r];
+            }
+            for j in 0..dim {
+                o[rest + j] = cross[c + j * old];
+            }
+        }
+        for j in 0..dim {
+            let o = &mut out[(rest + j) * total..][..total];
+            for (v, r) in o.iter_mut().zip((0..old).filter(stays)) {
+                *v = cross[r + j * old];
+            }
+            for i in 0..dim {
+                o[rest + i] = 0.5 * (block[i + j * dim] + block[j + i * dim]);
+            }
+        }
+        std::mem::swap(&mut self.cov, &mut w.spare);
+        self.layout.retain_in_place(|k| k != prev.key, &mut w.kept);
+        self.layout.push(n, dim);
     }
 
     /// The random-walk prediction `X_n = X_prev ⊕ w`, `w ~ N(0, Q Δt)`.

@@ -50,18 +50,7 @@ impl Ekf {
         let mut first_d2 = None;
         let mut solved = false;
         for it in 0..iterations {
-            if let Err(e) = f.evaluate_into(&self.current, true, &mut w.update) {
-                self.restore_prior(&prior);
-                let reason = match e {
-                    FactorError::NonFinite { .. } => RejectReason::NonFinite,
-                    _ => RejectReason::Invalid,
-                };
-                self.reject(stamp, f, None, reason, e.to_string());
-                return false;
-            }
-            if let Err((reason, detail)) = self.assemble(f, &w.update, &mut w.h) {
-                self.restore_prior(&prior);
-                self.reject(stamp, f, None, reason, detail);
+            if !self.linearise(stamp, f, &prior, w) {
                 return false;
             }
             if it > 0 {
@@ -185,16 +174,7 @@ impl Ekf {
     /// The plain update (one iteration, no robust kernel or robust-update rule): the equations
     /// of [`update_with`](Self::update_with) in one pass of [`kalman::update_into`].
     fn update_plain(&mut self, stamp: f64, f: &dyn Factor, w: &mut Workspace) -> bool {
-        if let Err(e) = f.evaluate_into(&self.current, true, &mut w.update) {
-            let reason = match e {
-                FactorError::NonFinite { .. } => RejectReason::NonFinite,
-                _ => RejectReason::Invalid,
-            };
-            self.reject(stamp, f, None, reason, e.to_string());
-            return false;
-        }
-        if let Err((reason, detail)) = self.assemble(f, &w.update, &mut w.h) {
-            self.reject(stamp, f, None, reason, detail);
+        if !self.linearise(stamp, f, &[], w) {
             return false;
         }
         f.noise().covariance_into(&mut w.rcov);
@@ -232,6 +212,34 @@ impl Ekf {
         }
         self.apply(&w.eta);
         self.commit(stamp, f, Some(d2), &[], w);
+        true
+    }
+
+    /// Evaluates `f` at the current values into `w.update` and stacks its Jacobian into the
+    /// joint layout as `w.h`. When it cannot be used (evaluation error, malformed or non-finite
+    /// residual or Jacobian) the values saved by the iterated update are restored (`prior`; empty
+    /// for a single iteration), the rejection is recorded, and the result is `false`.
+    fn linearise(
+        &mut self,
+        stamp: f64,
+        f: &dyn Factor,
+        prior: &[Box<dyn DynManifold>],
+        w: &mut Workspace,
+    ) -> bool {
+        if let Err(e) = f.evaluate_into(&self.current, true, &mut w.update) {
+            self.restore_prior(prior);
+            let reason = match e {
+                FactorError::NonFinite { .. } => RejectReason::NonFinite,
+                _ => RejectReason::Invalid,
+            };
+            self.reject(stamp, f, None, reason, e.to_string());
+            return false;
+        }
+        if let Err((reason, detail)) = self.assemble(f, &w.update, &mut w.h) {
+            self.restore_prior(prior);
+            self.reject(stamp, f, None, reason, detail);
+            return false;
+        }
         true
     }
 
