@@ -47,3 +47,19 @@ fn trajectory_write_error(e: crate::TrajectoryError) -> crate::WriteError {
         other => crate::WriteError::Failed(other.to_string()),
     }
 }
+
+/// The `max_time_diff` of an evaluating output: a finite, non-negative number of seconds, else
+/// the config error at that field.
+fn check_max_time_diff(
+    ctx: &crate::BuildContext,
+    max_time_diff: f64,
+) -> Result<(), crate::ConfigError> {
+    if max_time_diff.is_finite() && max_time_diff >= 0.0 {
+        Ok(())
+    } else {
+        Err(ctx.invalid(
+            "max_time_diff",
+            format!("a non-negative number of seconds, not {max_time_diff}"),
+        ))
+    }
+}

@@ -79,15 +79,7 @@ struct FixEvaluationWriter {
 #[typetag::serde(name = "fix_evaluation")]
 impl OutputConfig for FixEvaluationOutput {
     fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Output>, ConfigError> {
-        if !(self.max_time_diff.is_finite() && self.max_time_diff >= 0.0) {
-            return Err(ctx.invalid(
-                "max_time_diff",
-                format!(
-                    "a non-negative number of seconds, not {}",
-                    self.max_time_diff
-                ),
-            ));
-        }
+        super::check_max_time_diff(ctx, self.max_time_diff)?;
         Ok(Box::new(FixEvaluationWriter {
             path: self.path.as_ref().map(|p| ctx.resolve(p)),
             max_time_diff: self.max_time_diff,

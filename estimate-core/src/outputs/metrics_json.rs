@@ -76,15 +76,7 @@ struct MetricsJsonWriter {
 #[typetag::serde(name = "metrics_json")]
 impl OutputConfig for MetricsJsonOutput {
     fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Output>, ConfigError> {
-        if !(self.max_time_diff.is_finite() && self.max_time_diff >= 0.0) {
-            return Err(ctx.invalid(
-                "max_time_diff",
-                format!(
-                    "a non-negative number of seconds, not {}",
-                    self.max_time_diff
-                ),
-            ));
-        }
+        super::check_max_time_diff(ctx, self.max_time_diff)?;
         if self.rpe_delta == 0 {
             return Err(ctx.invalid("rpe_delta", "a positive number of frames, not 0"));
         }
