@@ -95,6 +95,14 @@ pub trait Factor: core::fmt::Debug + Send + Sync {
     /// The noise model (whitening and covariance).
     fn noise(&self) -> &dyn NoiseModel;
 
+    /// A scale `w ≥ 0` on the cost set by a decision outside the factor (graduated
+    /// non-convexity's inlier weight: `estimate_graph::gnc::WeightedFactor`); `0` means the factor
+    /// is switched off. Writers of a graph file use it to leave such factors out or to scale
+    /// their information. The default, `1`, is every ordinary factor.
+    fn weight(&self) -> f64 {
+        1.0
+    }
+
     /// The robust kernel, if any.
     fn robust(&self) -> Option<&dyn RobustKernel> {
         None

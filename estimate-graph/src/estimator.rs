@@ -309,8 +309,10 @@ fn between_measurement<G: LieGroup<D>, const D: usize>(
 
 /// The optimised pose graph of `graph` as a file: one vertex per SE(2)/SE(3) variable (ids: the
 /// key indices when all poses share one symbol, else 0, 1, ... in key order) and one edge per
-/// between factor on two poses, with the factor's information matrix. Returns it with the number
-/// of factors that are not such edges.
+/// between factor on two poses, with the factor's information matrix scaled by its
+/// [`weight`](Factor::weight) (a factor switched off, weight 0 — a loop closure that graduated
+/// non-convexity rejected — is left out). Returns it with the number of factors that are not such
+/// edges.
 fn pose_graph_of(graph: &FactorGraph) -> (PoseGraphFile, usize) {
     let mut poses: Vec<(Key, FilePose)> = Vec::new();
     for k in graph.values.keys() {
@@ -345,6 +347,10 @@ fn pose_graph_of(graph: &FactorGraph) -> (PoseGraphFile, usize) {
     let mut skipped = 0;
     for f in &graph.factors {
         let f = f.as_ref();
+        let weight = f.weight();
+        if weight == 0.0 {
+            continue;
+        }
         let measurement = between_measurement::<SE2, 3>(f, &graph.values)
             .map(|z| se2_pose(&z))
             .or_else(|| between_measurement::<SE3, 6>(f, &graph.values).map(|z| se3_pose(&z)));
@@ -360,7 +366,7 @@ fn pose_graph_of(graph: &FactorGraph) -> (PoseGraphFile, usize) {
             from,
             to,
             measurement,
-            information: f.noise().information(),
+            information: f.noise().information() * weight,
             line: 0,
         });
     }

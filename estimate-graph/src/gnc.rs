@@ -416,6 +416,9 @@ impl Factor for WeightedFactor {
     fn noise(&self) -> &dyn NoiseModel {
         self.inner.noise()
     }
+    fn weight(&self) -> f64 {
+        self.weight.get() * self.inner.weight()
+    }
     fn robust(&self) -> Option<&dyn RobustKernel> {
         self.inner.robust()
     }

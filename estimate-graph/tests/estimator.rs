@@ -233,6 +233,68 @@ fn graph_estimator_matches_lm_marginals_and_writes_g2o() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Loop closures weighted by a decision outside the factor (`gnc::WeightedFactor`, as the
+/// `laser_slam` sensor emits them): a rejected one (weight 0) is left out of the g2o file, a
+/// down-weighted one keeps its measurement with the information scaled by its weight.
+#[test]
+fn the_g2o_output_leaves_rejected_closures_out_and_scales_weighted_ones() {
+    use estimate_graph::gnc::{SharedWeight, WeightedFactor};
+    use std::sync::Arc;
+    let p = problem();
+    let dir = std::env::temp_dir().join(format!("estimate-graph-weighted-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let ctx = BuildContext::for_file(dir.join("pipeline.toml"));
+    let mut estimator = GraphEstimatorConfig::default().build(&ctx).expect("builds");
+    let mut all = factors(&p.keys);
+    let closures = all.split_off(4);
+    let mut out = SensorOutput::new();
+    for (k, x) in p.keys.iter().zip(&p.initial) {
+        out = out.with_initial(*k, Box::new(estimate_manifold::Erased(*x)));
+    }
+    out.factors.extend(all);
+    let (rejected, halved) = (SharedWeight::new(1.0), SharedWeight::new(1.0));
+    for (f, w) in closures.into_iter().zip([&rejected, &halved]) {
+        out.factors
+            .push(Box::new(WeightedFactor::new(Arc::from(f), w.clone())));
+    }
+    // decided after the factors were emitted, as the sensor's re-optimisations do
+    rejected.set(0.0);
+    halved.set(0.5);
+    estimator.add(0.0, out).expect("add");
+    let estimate = estimator.finish(&p.timeline).expect("finish");
+    let path = dir.join("weighted.g2o");
+    let output: Box<dyn OutputConfig> = Box::new(estimate_graph::G2oOutput { path: path.clone() });
+    let result = RunResult {
+        estimate,
+        timeline: p.timeline.clone(),
+        ..RunResult::default()
+    };
+    output
+        .build(&ctx)
+        .expect("builds")
+        .write(&result)
+        .expect("writes");
+    let file = io::read(&path).expect("re-reads");
+    assert_eq!(
+        file.edges.len(),
+        5,
+        "four odometry edges and the halved closure"
+    );
+    let (from, to) = (p.keys[4].index(), p.keys[0].index());
+    assert!(
+        !file.edges.iter().any(|e| e.from == from && e.to == to),
+        "the rejected closure is left out"
+    );
+    let (from, to) = (p.keys[0].index(), p.keys[2].index());
+    let halved_edge = file
+        .edges
+        .iter()
+        .find(|e| e.from == from && e.to == to)
+        .expect("the halved closure");
+    assert!((&halved_edge.information - information() * 0.5).abs().max() < 1e-9);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn missing_initial_guess_is_named() {
     let p = problem();
