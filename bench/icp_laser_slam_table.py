@@ -30,6 +30,7 @@ with the same binary: `cargo build --release --bin estimate`, then
 | mit_csail | laser SLAM (loop closures) | 0.081 ± 0.155 | 0.51 ± 1.20 | 1172 |
 | mit_csail | laser SLAM, closures decided by GNC (2026-12-15) | 0.039 ± 0.069 | 0.46 ± 1.16 | 1172 |
 | aces | laser SLAM, MIT's checks + GNC (2026-12-15) | 0.096 ± 0.409 | 0.44 ± 0.72 | 1279 |
+| intel | laser SLAM, MIT's checks + GNC (2026-12-15) | 0.016 ± 0.026 | 0.40 ± 1.50 | 2984 |
 | intel | Kümmerle et al. 2009, graph SLAM | 0.031 ± 0.026 | 1.30 ± 4.70 |  |
 | aces | Kümmerle et al. 2009, graph SLAM | 0.044 ± 0.044 | 0.40 ± 0.40 |  |
 | mit_csail | Kümmerle et al. 2009, graph SLAM | 0.004 ± 0.009 | 0.05 ± 0.08 |  |
@@ -52,8 +53,9 @@ Yang et al. 2020; rejected closures get weight 0 in the keyframe graph and in th
 MIT-CSAIL with its acceptance (5 candidates, 60 %, 8 cm) 0.039 ± 0.069 m, 0.46 ± 1.16 deg
 (181 closures verified, 47 rejected; "none" 0.081 m), wall 587 s; ACES with the same checks
 0.096 ± 0.409 m, 0.44 ± 0.72 deg (196 verified, 22 rejected; without GNC 0.493 m), wall 1469 s
-(both on the loaded 2-core machine, several runs in parallel). Intel with GNC was not measured
-in time; its pipeline keeps 3 candidates / 70 % / 5 cm and "none".
+(both on the loaded 2-core machine, several runs in parallel); Intel with the same checks
+0.016 ± 0.026 m, 0.40 ± 1.50 deg (1650 verified, 131 rejected; without GNC 1.230 m), wall 413 s
+(sharing the 2 cores with a test build). The three pipelines now use these same settings.
 """
 import json
 import math
