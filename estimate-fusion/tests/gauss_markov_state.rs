@@ -13,12 +13,13 @@
 //!   with `lever_arm_state`, an undeclared or mis-dimensioned state).
 #![allow(clippy::unwrap_used)]
 
-use std::path::PathBuf;
+#[path = "common/p_path.rs"]
+mod p_path;
 
 use estimate_core::metrics::nees::nees_bounds;
 use estimate_core::{
-    BinaryFactor, BuildContext, ConfigFormat, Diagonal, Estimator, Key, PriorResidual, RunOutcome,
-    Runner, SensorOutput, Timeline, UnaryFactor, parse_config,
+    BinaryFactor, ConfigFormat, Diagonal, Estimator, Key, PriorResidual, RunOutcome, SensorOutput,
+    Timeline, UnaryFactor, parse_config,
 };
 use estimate_fusion::ekf::augmented_key;
 use estimate_fusion::{Ekf, EkfConfig};
@@ -203,10 +204,6 @@ fn the_smoother_conditions_through_the_decayed_state() {
     }
 }
 
-fn scenario() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples/scenarios/mirats_tur_2007.toml")
-}
-
 fn pipeline(gnss: &str, estimator: &str) -> String {
     format!(
         r#"
@@ -233,22 +230,8 @@ initial_sigma = [0.01, 0.01, 0.01]
 gate = {{ enabled = false }}
 {estimator}
 "#,
-        scenario().display(),
+        p_path::scenario().display(),
     )
-}
-
-fn context(seed: u64) -> BuildContext {
-    // Link both plugin crates (a crate nothing names is not linked, nor its registrations).
-    let _ = estimate_fusion::EkfConfig::default();
-    let _ = estimate_sensors::augmented::state_key("");
-    BuildContext::in_dir(std::env::temp_dir(), "<gm-state>").with_seed(seed)
-}
-
-fn run(text: &str, seed: u64) -> Result<RunOutcome, String> {
-    Runner::from_str(text, ConfigFormat::Toml, context(seed))
-        .map_err(|e| e.to_string())?
-        .run()
-        .map_err(|e| e.to_string())
 }
 
 /// The white EKF of examples/pipelines/mirats_tur_2007.toml.
@@ -303,7 +286,7 @@ fn the_shaping_filter_ekf_is_consistent_where_the_white_one_is_overconfident() {
     let mut mean = [vec![0.0; epochs.len()], vec![0.0; epochs.len()]];
     for seed in 0..SEEDS {
         for (m, (gnss, estimator)) in mean.iter_mut().zip([SHAPED, WHITE]) {
-            let outcome = run(&pipeline(gnss, estimator), seed).unwrap();
+            let outcome = p_path::run(&pipeline(gnss, estimator), seed).unwrap();
             let metrics = &outcome.result.estimate.metrics;
             assert_eq!(metrics["rejected"], 0, "{}", metrics["rejected_list"]);
             for (acc, v) in m.iter_mut().zip(position_nees(&outcome, &epochs)) {
@@ -341,8 +324,8 @@ fn the_shaping_filter_ekf_is_consistent_where_the_white_one_is_overconfident() {
 #[test]
 fn the_ukf_runs_the_shaping_filter_like_the_ekf() {
     let epochs = [30.0, 90.0, 150.0];
-    let ekf = run(&pipeline(SHAPED.0, SHAPED.1), 7).unwrap();
-    let ukf = run(
+    let ekf = p_path::run(&pipeline(SHAPED.0, SHAPED.1), 7).unwrap();
+    let ukf = p_path::run(
         &pipeline(SHAPED.0, &SHAPED.1.replace("\"ekf\"", "\"ukf\"")),
         7,
     )
@@ -411,16 +394,16 @@ fn bad_bias_state_configs_are_named() {
     // With Gauss-Markov noise the coloured error would be modelled twice.
     let gm =
         "noise = { kind = \"gauss_markov\", sigma = 0.4, tau = 30.0 }\nbias_state = \"gnss_bias\"";
-    let err = run(&pipeline(gm, declared), 0).unwrap_err();
+    let err = p_path::run(&pipeline(gm, declared), 0).unwrap_err();
     assert!(err.contains("bias_state") && err.contains("white"), "{err}");
     let both = "noise = { kind = \"white\", sigma = 0.02 }\nbias_state = \"gnss_bias\"\nlever_arm_state = \"l\"";
-    let err = run(&pipeline(both, declared), 0).unwrap_err();
+    let err = p_path::run(&pipeline(both, declared), 0).unwrap_err();
     assert!(
         err.contains("bias_state") && err.contains("lever_arm_state"),
         "{err}"
     );
     // A state nobody declares, and one of the wrong dimension: at the first fix.
-    let err = run(&pipeline(SHAPED.0, "type = \"ekf\""), 0).unwrap_err();
+    let err = p_path::run(&pipeline(SHAPED.0, "type = \"ekf\""), 0).unwrap_err();
     assert!(
         err.contains("bias_state = \"gnss_bias\"") && err.contains("names no state"),
         "{err}"
@@ -428,6 +411,6 @@ fn bad_bias_state_configs_are_named() {
     let dim3 = declared
         .replace("dim = 2", "dim = 3")
         .replace("[0.0, 0.0]", "[0.0, 0.0, 0.0]");
-    let err = run(&pipeline(SHAPED.0, &dim3), 0).unwrap_err();
+    let err = p_path::run(&pipeline(SHAPED.0, &dim3), 0).unwrap_err();
     assert!(err.contains("dim = 2") && err.contains("dim = 3"), "{err}");
 }

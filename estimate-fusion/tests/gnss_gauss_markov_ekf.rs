@@ -11,13 +11,10 @@
 //! `correlated_fusion` estimator).
 #![allow(clippy::unwrap_used)]
 
-use std::path::PathBuf;
+#[path = "common/p_path.rs"]
+mod p_path;
 
-use estimate_core::{BuildContext, ConfigFormat, RunOutcome, Runner};
-
-fn scenario() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples/scenarios/mirats_tur_2007.toml")
-}
+use estimate_core::{ConfigFormat, RunOutcome, Runner};
 
 fn pipeline(noise: &str, estimator: &str) -> String {
     format!(
@@ -47,25 +44,18 @@ type = "metrics_json"
 path = "{}"
 align = "none"
 "#,
-        scenario().display(),
+        p_path::scenario().display(),
         std::env::temp_dir()
             .join(format!("gm-ekf-{}.json", std::process::id()))
             .display()
     )
 }
 
-fn context() -> BuildContext {
-    // Link both plugin crates (a crate nothing names is not linked, nor its registrations).
-    let _ = estimate_fusion::EkfConfig::default();
-    let _ = estimate_sensors::augmented::state_key("");
-    BuildContext::in_dir(std::env::temp_dir(), "<gm-ekf>").with_seed(3)
-}
+/// The run seed of every run here.
+const SEED: u64 = 3;
 
 fn run(text: &str) -> RunOutcome {
-    Runner::from_str(text, ConfigFormat::Toml, context())
-        .unwrap()
-        .run()
-        .unwrap()
+    p_path::run(text, SEED).unwrap()
 }
 
 const WHITE: &str = r#"{ kind = "white", sigma = 0.4 }"#;
@@ -108,7 +98,7 @@ fn the_ekf_refuses_gauss_markov_gnss_chains_with_a_reason() {
     }
     // With the replay buffer: a typed estimator error at the second fix.
     let text = pipeline(GAUSS_MARKOV, &format!("{EKF}\nmax_lag = 2.0"));
-    let err = Runner::from_str(&text, ConfigFormat::Toml, context())
+    let err = Runner::from_str(&text, ConfigFormat::Toml, p_path::context(SEED))
         .unwrap()
         .run()
         .expect_err("the replay cannot place the chained factor");
